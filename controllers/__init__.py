@@ -1,0 +1,1 @@
+"""Driver and gear-shift controllers (no MuJoCo imports)."""
