@@ -1,0 +1,446 @@
+"""Vehicle and run parameters: frozen dataclasses, the YAML loader and its validator.
+
+Data only, no equations: derived quantities (road-load coefficients, rotating inertias) are computed by
+the functions in `twin.physics`. The YAML file (`models/van/params.yaml`) is nested by component, one
+dataclass per section; unknown keys, missing keys, wrong types and physically meaningless values are
+rejected with the key's dotted path in the message (`driveline.gearbox_efficiency must be in (0, 1],
+got 1.5`). Overrides (`--set driveline.final_drive_ratio=3.54`, `--fr 3.54`) are applied to the raw
+mapping before validation, so they are checked exactly like the file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from twin.errors import TwinInputError
+
+SCHEMA_VERSION = 1
+
+
+def _rng(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
+         hi_open: bool = False, default: Any = dataclasses.MISSING) -> Any:
+    """A dataclass field whose numeric value (or every element) must lie in the given range."""
+    return field(default=default, metadata={"lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open})
+
+
+def _positive(**kw: Any) -> Any:
+    return _rng(0.0, lo_open=True, **kw)
+
+
+def _fraction(**kw: Any) -> Any:
+    return _rng(0.0, 1.0, lo_open=True, **kw)
+
+
+@dataclass(frozen=True, slots=True)
+class Environment:
+    """Ambient constants."""
+
+    gravity_mps2: float = _positive()
+    air_density_kg_m3: float = _positive()
+
+
+@dataclass(frozen=True, slots=True)
+class Vehicle:
+    """Chassis, body and tyres; the mass-factor coefficients of the paper's eq. 5."""
+
+    mass_kg: float = _positive()
+    wheel_radius_m: float = _positive()
+    frontal_area_m2: float = _positive()
+    drag_coef: float = _rng(0.0)
+    rolling_resistance_coef: float = _rng(0.0, 0.5)
+    mass_factor_wheels: float = _rng(1.0, 2.0)
+    mass_factor_motor_coef: float = _rng(0.0, 0.1)
+
+
+@dataclass(frozen=True, slots=True)
+class RoadLoad:
+    """Dyno road-load coefficients F = f0 + f1 v + f2 v^2; None = derive from the vehicle data."""
+
+    f0_n: float | None = _rng(0.0)
+    f1_n_per_mps: float | None = _rng(0.0)
+    f2_n_per_mps2: float | None = _rng(0.0)
+
+
+@dataclass(frozen=True, slots=True)
+class Driveline:
+    """Gearbox and final drive."""
+
+    gear_ratios: tuple[float, ...] = _positive()
+    final_drive_ratio: float = _positive()
+    gearbox_efficiency: float = _fraction()
+    final_drive_efficiency: float = _fraction()
+    gearbox_output_inertia_kg_m2: float = _positive()
+    carrier_inertia_kg_m2: float = _positive()
+
+    def _check(self, path: str) -> None:
+        g = self.gear_ratios
+        if len(g) < 1:
+            raise TwinInputError(f"{path}.gear_ratios must list at least one gear")
+        if any(b >= a for a, b in zip(g, g[1:])):
+            raise TwinInputError(
+                f"{path}.gear_ratios must be strictly decreasing (1st gear first), got {list(g)}")
+
+
+@dataclass(frozen=True, slots=True)
+class Motor:
+    """Traction motor envelope and loss map."""
+
+    rated_power_w: float = _positive()
+    peak_power_w: float = _positive()
+    peak_torque_nm: float = _positive()
+    max_speed_rad_s: float = _positive()
+    regen_peak_torque_nm: float = _rng(0.0)
+    regen_peak_power_w: float = _rng(0.0)
+    map_file: str
+
+    def _check(self, path: str) -> None:
+        if self.rated_power_w > self.peak_power_w:
+            raise TwinInputError(f"{path}.rated_power_w ({self.rated_power_w}) exceeds "
+                                 f"{path}.peak_power_w ({self.peak_power_w})")
+        if not self.map_file:
+            raise TwinInputError(f"{path}.map_file must name the motor loss map CSV")
+
+
+@dataclass(frozen=True, slots=True)
+class Battery:
+    """Tremblay-Dessaint pack data (datasheet points) and operating limits."""
+
+    nominal_voltage_v: float = _positive()
+    max_capacity_ah: float = _positive()
+    internal_resistance_ohm: float = _positive()
+    nominal_current_a: float = _positive()
+    exponential_voltage_v: float = _positive()
+    exponential_capacity_ah: float = _positive()
+    full_voltage_v: float = _positive()
+    nominal_capacity_ah: float = _positive()
+    response_time_s: float = _positive()
+    rated_energy_kwh: float = _positive()
+    soc_initial: float = _rng(0.0, 1.0)
+    soc_max: float = _rng(0.0, 1.0)
+    soc_min: float = _rng(0.0, 1.0)
+    min_voltage_v: float = _rng(0.0)
+    max_voltage_v: float = _positive()
+    max_discharge_current_a: float = _positive()
+    max_charge_current_a: float = _positive()
+
+    def _check(self, path: str) -> None:
+        if not self.full_voltage_v > self.exponential_voltage_v > self.nominal_voltage_v:
+            raise TwinInputError(
+                f"{path}: need full_voltage_v > exponential_voltage_v > nominal_voltage_v, got "
+                f"{self.full_voltage_v} / {self.exponential_voltage_v} / {self.nominal_voltage_v}")
+        if not self.exponential_capacity_ah < self.nominal_capacity_ah < self.max_capacity_ah:
+            raise TwinInputError(
+                f"{path}: need exponential_capacity_ah < nominal_capacity_ah < max_capacity_ah, got "
+                f"{self.exponential_capacity_ah} / {self.nominal_capacity_ah} / {self.max_capacity_ah}")
+        if not self.soc_min < self.soc_max:
+            raise TwinInputError(f"{path}.soc_min must be below {path}.soc_max")
+        if not self.soc_min <= self.soc_initial <= self.soc_max:
+            raise TwinInputError(f"{path}.soc_initial must lie in [soc_min, soc_max]")
+        if not self.min_voltage_v < self.max_voltage_v:
+            raise TwinInputError(f"{path}.min_voltage_v must be below {path}.max_voltage_v")
+
+
+@dataclass(frozen=True, slots=True)
+class Braking:
+    """Blend of regenerative and friction braking."""
+
+    regen_share: float = _rng(0.0, 1.0)
+    regen_fade_start_kph: float = _rng(0.0)
+    regen_fade_end_kph: float = _rng(0.0)
+
+    def _check(self, path: str) -> None:
+        if self.regen_fade_end_kph > self.regen_fade_start_kph:
+            raise TwinInputError(f"{path}.regen_fade_end_kph must not exceed {path}.regen_fade_start_kph")
+
+
+@dataclass(frozen=True, slots=True)
+class Gears:
+    """Gear strategy and its settings."""
+
+    strategy: str
+    upshift_kph: tuple[float, ...] = _positive()
+    downshift_kph: tuple[float, ...] = _positive()
+    shift_time_s: float = _rng(0.0, 5.0)
+    min_dwell_s: float = _rng(0.0)
+
+
+@dataclass(frozen=True, slots=True)
+class Driver:
+    """PI driver of the forward model."""
+
+    kp_n_per_mps: float = _rng(0.0)
+    ki_n_per_m: float = _rng(0.0)
+    lookahead_s: float = _rng(0.0, 5.0)
+    feedforward: bool
+    integrator_limit_n: float = _rng(0.0)
+
+
+@dataclass(frozen=True, slots=True)
+class Simulation:
+    """Forward-model time steps."""
+
+    timestep_s: float = _rng(0.0, 0.05, lo_open=True)
+    control_dt_s: float = _rng(0.0, 1.0, lo_open=True)
+
+    def _check(self, path: str) -> None:
+        n = self.control_dt_s / self.timestep_s
+        if abs(n - round(n)) > 1e-6 or round(n) < 1:
+            raise TwinInputError(f"{path}.control_dt_s ({self.control_dt_s}) must be a whole multiple "
+                                 f"of {path}.timestep_s ({self.timestep_s})")
+
+
+@dataclass(frozen=True, slots=True)
+class Stated:
+    """Figures stated by the study, kept only to check the data for conflicts (`twin check`)."""
+
+    max_torque_nm: float = _positive()
+    max_speed_kph: float = _positive()
+    max_speed_fr_3_54_kph: float = _positive()
+    battery_voltage_range_v: tuple[float, ...] = _positive()
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleParams:
+    """All parameters of one van. `base_dir` (not a YAML key) resolves relative file names."""
+
+    schema_version: int
+    name: str
+    environment: Environment
+    vehicle: Vehicle
+    road_load: RoadLoad
+    driveline: Driveline
+    motor: Motor
+    battery: Battery
+    braking: Braking
+    gears: Gears
+    driver: Driver
+    simulation: Simulation
+    stated: Stated
+    base_dir: str = field(default=".", metadata={"internal": True})
+
+    def _check(self, path: str) -> None:
+        if self.schema_version != SCHEMA_VERSION:
+            raise TwinInputError(f"schema_version must be {SCHEMA_VERSION}, got {self.schema_version}")
+        n = len(self.driveline.gear_ratios)
+        for key in ("upshift_kph", "downshift_kph"):
+            if len(getattr(self.gears, key)) != n - 1:
+                raise TwinInputError(f"gears.{key} must list {n - 1} speeds (one per shift of the "
+                                     f"{n}-speed gearbox), got {len(getattr(self.gears, key))}")
+
+    @property
+    def motor_map_path(self) -> Path:
+        """The motor loss map file, resolved relative to the parameter file."""
+        return (Path(self.base_dir) / self.motor.map_file).resolve()
+
+    def replace(self, **changes: Any) -> VehicleParams:
+        """A copy with whole sections replaced (`p.replace(driveline=...)`)."""
+        return dataclasses.replace(self, **changes)
+
+    def with_final_ratio(self, final_drive_ratio: float) -> VehicleParams:
+        """A copy with another final-drive ratio (validated)."""
+        return apply_overrides(self, [f"driveline.final_drive_ratio={final_drive_ratio!r}"])
+
+
+# ----------------------------------------------------------------------------------------------
+# generic dict <-> dataclass machinery
+
+
+def _type_name(tp: Any) -> str:
+    return getattr(tp, "__name__", str(tp))
+
+
+def _coerce(value: Any, tp: Any, path: str, meta: typing.Mapping[str, Any]) -> Any:
+    origin = typing.get_origin(tp)
+    args = typing.get_args(tp)
+    if origin in (typing.Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        (inner,) = [a for a in args if a is not type(None)]
+        return _coerce(value, inner, path, meta)
+    if dataclasses.is_dataclass(tp):
+        return _from_dict(tp, value, path)
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise TwinInputError(f"{path} must be a list, got {type(value).__name__} {value!r}")
+        return tuple(_coerce(v, args[0], f"{path}[{i}]", meta) for i, v in enumerate(value))
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise TwinInputError(f"{path} must be true or false, got {value!r}")
+        return value
+    if tp in (float, int):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise TwinInputError(f"{path} must be a number, got {type(value).__name__} {value!r}")
+        if tp is int and not float(value).is_integer():
+            raise TwinInputError(f"{path} must be a whole number, got {value!r}")
+        if not math.isfinite(value):
+            raise TwinInputError(f"{path} must be a finite number, got {value!r}")
+        _check_range(float(value), path, meta)
+        return tp(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise TwinInputError(f"{path} must be a text, got {type(value).__name__} {value!r}")
+        return value
+    raise TypeError(f"unsupported field type {tp!r} at {path}")  # programming error, not user input
+
+
+def _check_range(x: float, path: str, meta: typing.Mapping[str, Any]) -> None:
+    lo, hi = meta.get("lo"), meta.get("hi")
+    bad = (lo is not None and (x < lo or (meta.get("lo_open") and x == lo))) or (
+        hi is not None and (x > hi or (meta.get("hi_open") and x == hi)))
+    if bad:
+        if hi is None:
+            span = f"> {lo:g}" if meta.get("lo_open") else f">= {lo:g}"
+        else:
+            left = "(" if meta.get("lo_open") else "["
+            right = ")" if meta.get("hi_open") else "]"
+            span = f"in {left}{lo:g}, {hi:g}{right}"
+        raise TwinInputError(f"{path} must be {span}, got {x!r}")
+
+
+def _from_dict(cls: type, data: Any, path: str) -> Any:
+    where = path or "the parameter file"
+    if not isinstance(data, dict):
+        raise TwinInputError(f"{where} must be a mapping of keys, got {type(data).__name__}")
+    hints = typing.get_type_hints(cls)
+    fields = [f for f in dataclasses.fields(cls) if not f.metadata.get("internal")]
+    names = {f.name for f in fields}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        key = f"{path}.{unknown[0]}" if path else str(unknown[0])
+        raise TwinInputError(f"unknown key '{key}' (valid keys here: {', '.join(sorted(names))})")
+    kwargs = {}
+    for f in fields:
+        sub = f"{path}.{f.name}" if path else f.name
+        if f.name not in data:
+            raise TwinInputError(f"missing key '{sub}'")
+        kwargs[f.name] = _coerce(data[f.name], hints[f.name], sub, f.metadata)
+    obj = cls(**kwargs)
+    check = getattr(obj, "_check", None)
+    if check is not None:
+        check(path)
+    return obj
+
+
+def to_dict(obj: Any) -> Any:
+    """The YAML-ready mapping of a parameter dataclass (the inverse of the loader)."""
+    if dataclasses.is_dataclass(obj):
+        return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)
+                if not f.metadata.get("internal")}
+    if isinstance(obj, tuple):
+        return [to_dict(v) for v in obj]
+    return obj
+
+
+# ----------------------------------------------------------------------------------------------
+# files and overrides
+
+
+def default_params_path() -> Path:
+    """`models/van/params.yaml` of the checkout (cwd first, then next to the installed package)."""
+    for root in (Path.cwd(), Path(__file__).resolve().parents[1]):
+        candidate = root / "models" / "van" / "params.yaml"
+        if candidate.is_file():
+            return candidate
+    raise TwinInputError("no parameter file found: pass --params PATH (default models/van/params.yaml)")
+
+
+def read_yaml(path: Path, what: str = "params file") -> Any:
+    """Read a YAML file; every failure becomes one TwinInputError line."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise TwinInputError(f"{what} '{path}' does not exist") from None
+    except OSError as exc:
+        raise TwinInputError(f"{what} '{path}' cannot be read: {exc.strerror}") from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise TwinInputError(f"{what} '{path}': malformed YAML{at}: {problem}") from None
+
+
+def _set_dotted(raw: dict, dotted: str, value: Any) -> None:
+    keys = dotted.split(".")
+    node: Any = raw
+    for depth, key in enumerate(keys):
+        here = ".".join(keys[: depth + 1])
+        if not isinstance(node, dict) or key not in node:
+            valid = ", ".join(sorted(node)) if isinstance(node, dict) else "(none: not a section)"
+            raise TwinInputError(f"--set: unknown key '{here}' (valid keys here: {valid})")
+        if depth == len(keys) - 1:
+            if isinstance(node[key], dict):
+                raise TwinInputError(f"--set: '{here}' is a section, name one of its keys")
+            node[key] = value
+        else:
+            node = node[key]
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """Split `dotted.key=value`; the value is read as YAML (numbers, lists, true/false, null)."""
+    key, sep, value = text.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise TwinInputError(f"--set expects dotted.key=value, got {text!r}")
+    try:
+        parsed = yaml.safe_load(value) if value.strip() else None
+    except yaml.YAMLError:
+        raise TwinInputError(f"--set {key}: cannot read value {value!r}") from None
+    return key, parsed
+
+
+def params_from_mapping(raw: Any, base_dir: str | Path = ".", overrides: typing.Iterable[str] = ()) -> VehicleParams:
+    """Validate a raw mapping (with overrides applied) into VehicleParams."""
+    if not isinstance(raw, dict):
+        raise TwinInputError("the parameter file must hold a mapping of sections")
+    raw = _deepcopy(raw)
+    for text in overrides:
+        key, value = parse_override(text)
+        _set_dotted(raw, key, value)
+    params = _from_dict(VehicleParams, raw, "")
+    return dataclasses.replace(params, base_dir=str(base_dir))
+
+
+def _deepcopy(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _deepcopy(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_deepcopy(v) for v in x]
+    return x
+
+
+def load_vehicle(path: str | Path | None = None, overrides: typing.Iterable[str] = ()) -> VehicleParams:
+    """Load, override and validate a parameter file.
+
+    Args:
+        path: the YAML file; None = `models/van/params.yaml` of the checkout.
+        overrides: `dotted.key=value` strings applied before validation.
+
+    Returns:
+        The validated, immutable parameters.
+
+    Raises:
+        TwinInputError: a missing or malformed file, an unknown or missing key, a bad value.
+    """
+    p = Path(path) if path is not None else default_params_path()
+    raw = read_yaml(p)
+    return params_from_mapping(raw, base_dir=p.resolve().parent, overrides=list(overrides))
+
+
+def apply_overrides(params: VehicleParams, overrides: typing.Iterable[str]) -> VehicleParams:
+    """A validated copy of `params` with `dotted.key=value` overrides applied."""
+    return params_from_mapping(to_dict(params), base_dir=params.base_dir, overrides=list(overrides))
+
+
+def dump_params(params: VehicleParams) -> str:
+    """The effective parameters as YAML text (written next to every run's results)."""
+    return yaml.safe_dump(to_dict(params), sort_keys=False)
