@@ -1,0 +1,673 @@
+"""Traction motor of the GMTA-E1: torque envelope, induction-machine loss model and loss map.
+
+The van has one three-phase, four-pole induction motor (15 hp nominal, 25.92 kW peak; study
+Sec. 3 and Table 1) fed from a 105 V battery through a voltage-source inverter. This module holds
+every equation of that drive:
+
+* :func:`torque_limit_nm`: the torque envelope (constant torque, then constant power, then a
+  short linear taper to zero above the maximum speed).
+* :class:`InductionLossParams`, :func:`induction_loss_w`, :func:`induction_loss_breakdown`:
+  a physically based loss model of motor **and** inverter (DC bus to shaft), valid in both
+  motoring and generating quadrants. :func:`default_loss_params` gives the calibrated values
+  (calibration: ``models/van/MOTOR.md``).
+* :class:`MotorMap`: the rectangular loss map (shipped as ``models/van/motor_map.csv``,
+  generated from the model by ``models/van/make_motor_map.py``) with vectorised bilinear
+  interpolation.
+
+Sign convention (the project's): ``torque_nm`` is the shaft torque the motor applies to the
+driveline, ``speed_rad_s`` the shaft speed. Mechanical power ``P_mech = T*omega`` is positive
+when motoring and negative when generating (regeneration). Every loss is a non-negative power in
+W, and the electrical (DC-bus) power is ``P_elec = T*omega + P_loss`` in both quadrants, so losses
+raise the power drawn when motoring and lower the power returned when generating.
+
+All functions take floats or numpy arrays of any (broadcastable) shape. Only numpy is imported.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from twin.errors import TwinInputError
+
+__all__ = [
+    "DEFAULT_TAPER_FRACTION",
+    "InductionLossParams",
+    "MotorMap",
+    "default_loss_params",
+    "flux_fraction",
+    "induction_loss_breakdown",
+    "induction_loss_w",
+    "torque_limit_nm",
+]
+
+DEFAULT_TAPER_FRACTION = 0.02
+"""Default width of the envelope taper above the maximum speed, as a fraction of that speed."""
+
+_MAP_COLUMNS = ("speed_rad_s", "torque_nm", "loss_w")
+
+# Mean of |sin| over a period times sqrt(2): average rectified current per RMS ampere, 2*sqrt(2)/pi.
+_RECTIFIED_MEAN_PER_RMS = 2.0 * math.sqrt(2.0) / math.pi
+
+
+# --------------------------------------------------------------------------------------------
+# Torque envelope
+# --------------------------------------------------------------------------------------------
+
+
+def torque_limit_nm(
+    speed_rad_s: np.ndarray | float,
+    peak_torque_nm: float,
+    peak_power_w: float,
+    max_speed_rad_s: float,
+    taper_rad_s: float | None = None,
+) -> np.ndarray | float:
+    """Largest shaft-torque magnitude the drive can give at a shaft speed.
+
+    Equation, with ``w = |omega|``::
+
+        T_env(w) = min(T_peak, P_peak / w)                          for w <= w_max
+        T_env(w) = T_env(w_max) * max(0, 1 - (w - w_max) / w_taper)  for w >  w_max
+
+    The first branch is the usual constant-torque region below the base speed
+    ``w_base = P_peak / T_peak`` and the constant-power (field-weakening) region above it. The
+    second branch ramps the torque linearly to zero over ``w_taper`` above ``w_max``, so that
+    ``w_max`` acts as a speed limit without a discontinuous torque step (which a time-stepping
+    model would chatter on). Default ``w_taper = 0.02 * w_max`` (7.7 rad/s for the van's 386 rad/s).
+
+    The envelope is a magnitude and symmetric in speed. It is used for motoring and, with the
+    regenerative peak values passed in, for generating; the caller applies the sign.
+
+    Source: standard two-region envelope of a field-oriented induction drive; values for the van
+    in ``models/van/params.yaml`` (peak power from Table 1 of the study, peak torque and maximum
+    speed chosen, see the README there).
+
+    Args:
+        speed_rad_s: Shaft speed omega [rad/s]; either sign.
+        peak_torque_nm: Peak torque T_peak [N m], > 0.
+        peak_power_w: Peak mechanical power P_peak [W], > 0.
+        max_speed_rad_s: Maximum speed w_max [rad/s], > 0.
+        taper_rad_s: Width w_taper of the linear taper above ``max_speed_rad_s`` [rad/s], > 0;
+            ``None`` means ``DEFAULT_TAPER_FRACTION * max_speed_rad_s``.
+
+    Returns:
+        Torque magnitude T_env >= 0 [N m], same shape as ``speed_rad_s`` (a float for a scalar).
+
+    Raises:
+        ValueError: If a peak value, the maximum speed or the taper is not positive and finite.
+    """
+    if taper_rad_s is None:
+        taper_rad_s = DEFAULT_TAPER_FRACTION * max_speed_rad_s
+    for name, value in (
+        ("peak_torque_nm", peak_torque_nm),
+        ("peak_power_w", peak_power_w),
+        ("max_speed_rad_s", max_speed_rad_s),
+        ("taper_rad_s", taper_rad_s),
+    ):
+        if not (math.isfinite(value) and value > 0.0):
+            raise ValueError(f"torque_limit_nm: {name} must be positive and finite, got {value!r}")
+
+    w = np.abs(np.asarray(speed_rad_s, dtype=float))
+    # P/w with w = 0 -> +inf, so that the torque limit governs at standstill.
+    with np.errstate(divide="ignore"):
+        power_limited_nm = np.where(w > 0.0, peak_power_w / np.where(w > 0.0, w, 1.0), np.inf)
+    below_max_nm = np.minimum(peak_torque_nm, power_limited_nm)
+    at_max_nm = min(peak_torque_nm, peak_power_w / max_speed_rad_s)
+    taper = np.clip(1.0 - (w - max_speed_rad_s) / taper_rad_s, 0.0, 1.0)
+    out = np.where(w <= max_speed_rad_s, below_max_nm, at_max_nm * taper)
+    return out if out.ndim else float(out)
+
+
+# --------------------------------------------------------------------------------------------
+# Induction-machine loss model
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class InductionLossParams:
+    """Coefficients of the induction motor + inverter loss model (see :func:`induction_loss_w`).
+
+    Currents are per-phase RMS values; resistances are per phase (star equivalent). "Rated flux"
+    is the flux below base speed.
+
+    Attributes:
+        pole_pairs: Number of pole pairs p (2 for a four-pole machine) [-].
+        n_phases: Number of phases m [-].
+        base_speed_rad_s: Shaft speed w_base where field weakening starts [rad/s]; must equal the
+            envelope's ``peak_power_w / peak_torque_nm``.
+        torque_constant_nm_per_a: k_t, shaft torque per RMS ampere of torque-producing (q-axis)
+            current at rated flux [N m / A].
+        magnetising_current_a: I_m, magnetising (d-axis) RMS current at rated flux [A].
+        stator_resistance_ohm: R_s, stator phase resistance including cables and the inverter
+            switches' on-resistance, warm [ohm].
+        rotor_resistance_ohm: R_r, rotor phase resistance referred to the stator, warm [ohm].
+        inverter_threshold_v: V_0, equivalent voltage drop of the inverter that is independent of
+            current (IGBT/diode knee voltage plus switching loss, which at fixed bus voltage and
+            switching frequency also grows with |i|) [V].
+        hysteresis_w_per_hz: k_h, hysteresis iron loss per hertz of electrical frequency at rated
+            flux [W/Hz].
+        eddy_w_per_hz2: k_e, eddy-current iron loss per hertz squared at rated flux [W/Hz^2].
+        friction_w_per_rad_s: c_f, bearing friction loss per rad/s (a constant friction torque)
+            [W s/rad].
+        windage_w_s2_per_rad2: c_w, windage (fan) loss per (rad/s)^2 [W s^2/rad^2].
+        fixed_loss_w: P_0, constant loss of the inverter control board, gate drivers, sensors and
+            contactor coil while the drive is enabled [W].
+    """
+
+    pole_pairs: int
+    n_phases: int
+    base_speed_rad_s: float
+    torque_constant_nm_per_a: float
+    magnetising_current_a: float
+    stator_resistance_ohm: float
+    rotor_resistance_ohm: float
+    inverter_threshold_v: float
+    hysteresis_w_per_hz: float
+    eddy_w_per_hz2: float
+    friction_w_per_rad_s: float
+    windage_w_s2_per_rad2: float
+    fixed_loss_w: float
+
+    def __post_init__(self) -> None:
+        """Check that every coefficient makes physical sense.
+
+        Raises:
+            ValueError: If a count is not a positive integer, a speed/constant is not positive,
+                or a loss coefficient is negative or not finite.
+        """
+        for name in ("pole_pairs", "n_phases"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise ValueError(f"InductionLossParams.{name} must be a positive integer, got {value!r}")
+        for name in ("base_speed_rad_s", "torque_constant_nm_per_a"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"InductionLossParams.{name} must be positive, got {value!r}")
+        for name in (
+            "magnetising_current_a",
+            "stator_resistance_ohm",
+            "rotor_resistance_ohm",
+            "inverter_threshold_v",
+            "hysteresis_w_per_hz",
+            "eddy_w_per_hz2",
+            "friction_w_per_rad_s",
+            "windage_w_s2_per_rad2",
+            "fixed_loss_w",
+        ):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"InductionLossParams.{name} must be >= 0 and finite, got {value!r}")
+
+
+def default_loss_params() -> InductionLossParams:
+    """Calibrated loss coefficients of the GMTA-E1 drive (motor + inverter, DC bus to shaft).
+
+    How they were chosen (details, the loss split and the resulting figures in
+    ``models/van/MOTOR.md``; ``python models/van/make_motor_map.py --calibrate`` repeats the solve):
+
+    * p = 2, m = 3, w_base = 188.5 rad/s (1800 rpm, 60 Hz; envelope corner 25.92 kW / 137.5 N m).
+    * k_t = 0.46 N m/A puts the 137.5 N m peak at about 300 A RMS, what a 105 V bus (about 43 V
+      RMS per phase with space-vector modulation) needs for 26 kW; I_m = 45 A, about a third of
+      the rated current, as usual for a small four-pole machine.
+    * Iron loss 530 W at rated flux and 58 Hz (the rated point), 70 % hysteresis / 30 % eddy at
+      60 Hz, including PWM-harmonic iron loss; friction + windage 137 W at 1750 rpm (1.2 % of
+      rated power, windage-dominated), 524 W at 386 rad/s; V_0 = 0.8 V; P_0 = 75 W.
+    * R_s = R_r (stray load losses lumped in) was then solved by bisection so that the efficiency
+      at the rated point (11.19 kW, 1750 rpm) is 0.892, and rounded to 2.8 mOhm.
+
+    Result: 0.892 at the rated point; peak 0.902 near 227 rad/s and 84 N m; 0.60 at
+    50 rad/s, 10 N m.
+
+    Returns:
+        The calibrated :class:`InductionLossParams`.
+    """
+    return InductionLossParams(
+        pole_pairs=2,
+        n_phases=3,
+        base_speed_rad_s=188.5,
+        torque_constant_nm_per_a=0.46,
+        magnetising_current_a=45.0,
+        stator_resistance_ohm=2.8e-3,
+        rotor_resistance_ohm=2.8e-3,
+        inverter_threshold_v=0.8,
+        hysteresis_w_per_hz=6.4,
+        eddy_w_per_hz2=0.046,
+        friction_w_per_rad_s=0.2,
+        windage_w_s2_per_rad2=3.0e-3,
+        fixed_loss_w=75.0,
+    )
+
+
+def flux_fraction(speed_rad_s: np.ndarray | float, base_speed_rad_s: float) -> np.ndarray | float:
+    """Air-gap (rotor) flux as a fraction of rated flux, with field weakening above base speed.
+
+    Equation, with ``w = |omega|``::
+
+        phi(w) = 1               for w <= w_base
+        phi(w) = w_base / w      for w >  w_base
+
+    Above base speed the inverter output voltage is at its limit, and the back-EMF
+    ``~ phi * w`` is held constant by reducing the flux in inverse proportion to speed.
+
+    Source: textbook constant-voltage field weakening (e.g. Bose, *Modern Power Electronics and
+    AC Drives*, ch. 8).
+
+    Args:
+        speed_rad_s: Shaft speed omega [rad/s]; either sign.
+        base_speed_rad_s: Base speed w_base [rad/s], > 0.
+
+    Returns:
+        phi in (0, 1] [-], same shape as ``speed_rad_s``.
+    """
+    w = np.abs(np.asarray(speed_rad_s, dtype=float))
+    out = base_speed_rad_s / np.maximum(w, base_speed_rad_s)
+    return out if out.ndim else float(out)
+
+
+def induction_loss_breakdown(
+    speed_rad_s: np.ndarray | float,
+    torque_nm: np.ndarray | float,
+    p: InductionLossParams,
+) -> dict[str, np.ndarray]:
+    """Loss components of the induction motor + inverter at a shaft operating point.
+
+    Model (field-oriented control, per-phase RMS currents, ``w = |omega|``, ``m`` phases)::
+
+        phi   = min(1, w_base / w)                       flux, per unit of rated (field weakening)
+        I_q   = |T| / (k_t * phi)                        torque current          [A]
+        I_d   = I_m * phi                                magnetising current     [A]
+        I_s   = sqrt(I_d^2 + I_q^2)                      stator current          [A]
+        P_cu  = m * (R_s * I_s^2 + R_r * I_q^2)          stator + rotor copper   [W]
+        P_inv = m * (2*sqrt(2)/pi) * V_0 * I_s           inverter conduction/switching [W]
+        f_e   = p * w / (2*pi)                           electrical frequency    [Hz]
+        P_fe  = (k_h * f_e + k_e * f_e^2) * phi^2        iron (Steinmetz, flux exponent 2) [W]
+        P_me  = c_f * w + c_w * w^2                      friction + windage      [W]
+        P_0                                              fixed (controls)        [W]
+
+    The rotor copper term is the slip loss: with rotor-flux orientation the referred rotor
+    current equals the torque current, so ``m R_r I_q^2 = s * P_airgap``. Slip frequency is
+    neglected in ``f_e`` (a few per cent) and rotor iron loss (at slip frequency) is neglected.
+    The torque current is computed from the shaft torque, not the air-gap torque; the difference
+    (the friction torque, < 1 N m) is below 1 % of the rated torque.
+
+    Quadrants: every term depends on |T| and |omega| only, so the model is symmetric between
+    motoring (T*omega > 0) and generating (T*omega < 0). Mechanical losses are charged to the
+    electrical side in both quadrants: with ``P_elec = T*omega + P_loss`` they reduce the
+    regenerated power, as they should when T is the shaft torque.
+
+    Source: standard induction-machine equivalent circuit and loss separation (IEC 60034-2-1
+    loss categories); coefficients from :func:`default_loss_params`.
+
+    Args:
+        speed_rad_s: Shaft speed omega [rad/s]; either sign.
+        torque_nm: Shaft torque T [N m]; + motoring for omega > 0, - generating.
+        p: Loss-model coefficients.
+
+    Returns:
+        Dict of arrays broadcast to a common shape (0-d for scalar inputs), all >= 0 [W]: ``copper_w`` (stator + rotor),
+        ``iron_w``, ``mechanical_w`` (friction + windage), ``inverter_w`` (conduction and
+        switching) and ``fixed_w``. They sum to :func:`induction_loss_w`.
+    """
+    w, t = np.broadcast_arrays(
+        np.abs(np.asarray(speed_rad_s, dtype=float)), np.abs(np.asarray(torque_nm, dtype=float))
+    )
+    phi = p.base_speed_rad_s / np.maximum(w, p.base_speed_rad_s)
+    i_q_a = t / (p.torque_constant_nm_per_a * phi)
+    i_d_a = p.magnetising_current_a * phi
+    i_s_sq_a2 = i_d_a**2 + i_q_a**2
+    m = float(p.n_phases)
+
+    copper_w = m * (p.stator_resistance_ohm * i_s_sq_a2 + p.rotor_resistance_ohm * i_q_a**2)
+    inverter_w = m * _RECTIFIED_MEAN_PER_RMS * p.inverter_threshold_v * np.sqrt(i_s_sq_a2)
+    f_e_hz = p.pole_pairs * w / (2.0 * math.pi)
+    iron_w = (p.hysteresis_w_per_hz * f_e_hz + p.eddy_w_per_hz2 * f_e_hz**2) * phi**2
+    mechanical_w = p.friction_w_per_rad_s * w + p.windage_w_s2_per_rad2 * w**2
+    fixed_w = np.full(w.shape, p.fixed_loss_w)
+    return {
+        "copper_w": np.asarray(copper_w),
+        "iron_w": np.asarray(iron_w),
+        "mechanical_w": np.asarray(mechanical_w),
+        "inverter_w": np.asarray(inverter_w),
+        "fixed_w": fixed_w,
+    }
+
+
+def induction_loss_w(
+    speed_rad_s: np.ndarray | float,
+    torque_nm: np.ndarray | float,
+    p: InductionLossParams,
+) -> np.ndarray | float:
+    """Total loss of the induction motor + inverter (DC bus to shaft) at an operating point.
+
+    Equation: ``P_loss = P_cu + P_inv + P_fe + P_me + P_0`` (terms in
+    :func:`induction_loss_breakdown`); ``P_loss >= 0`` in every quadrant, and the DC-bus power is
+    ``P_elec = T*omega + P_loss`` (positive = drawn from the battery).
+
+    Source: :func:`induction_loss_breakdown`.
+
+    Args:
+        speed_rad_s: Shaft speed omega [rad/s]; either sign.
+        torque_nm: Shaft torque T [N m]; + motoring for omega > 0, - generating.
+        p: Loss-model coefficients.
+
+    Returns:
+        Total loss [W] >= 0, broadcast shape of the inputs (a float for scalar inputs).
+    """
+    parts = induction_loss_breakdown(speed_rad_s, torque_nm, p)
+    total = parts["copper_w"] + parts["inverter_w"] + parts["iron_w"] + parts["mechanical_w"] + parts["fixed_w"]
+    return total if total.ndim else float(total)
+
+
+# --------------------------------------------------------------------------------------------
+# Loss map
+# --------------------------------------------------------------------------------------------
+
+
+def _validate_grid(speed_rad_s: np.ndarray, torque_nm: np.ndarray, loss_w: np.ndarray, source: str) -> None:
+    """Raise TwinInputError naming ``source`` if the grid arrays do not form a valid loss map."""
+    if speed_rad_s.ndim != 1 or torque_nm.ndim != 1:
+        raise TwinInputError(f"{source}: speed_rad_s and torque_nm must be 1-D grids")
+    if speed_rad_s.size < 2 or torque_nm.size < 2:
+        raise TwinInputError(
+            f"{source}: the grid needs at least 2 speeds and at least 2 torques, "
+            f"got {speed_rad_s.size} x {torque_nm.size}"
+        )
+    if loss_w.shape != (speed_rad_s.size, torque_nm.size):
+        raise TwinInputError(
+            f"{source}: loss_w has shape {loss_w.shape}, expected (n_speed, n_torque) = "
+            f"({speed_rad_s.size}, {torque_nm.size})"
+        )
+    for name, arr in (("speed_rad_s", speed_rad_s), ("torque_nm", torque_nm), ("loss_w", loss_w)):
+        if not np.all(np.isfinite(arr)):
+            raise TwinInputError(f"{source}: non-finite (NaN or inf) value in {name}")
+    if np.any(np.diff(speed_rad_s) <= 0.0) or np.any(np.diff(torque_nm) <= 0.0):
+        raise TwinInputError(f"{source}: speed_rad_s and torque_nm grids must be strictly increasing")
+    if speed_rad_s[0] != 0.0:
+        raise TwinInputError(f"{source}: the speed grid must start at 0 rad/s, starts at {speed_rad_s[0]!r}")
+    if not (torque_nm[0] <= 0.0 <= torque_nm[-1]):
+        raise TwinInputError(
+            f"{source}: the torque grid must span generating to motoring (include 0 N m), "
+            f"spans {torque_nm[0]!r}..{torque_nm[-1]!r}"
+        )
+    if np.any(loss_w < 0.0):
+        raise TwinInputError(f"{source}: negative loss_w value (min {loss_w.min()!r} W); losses must be >= 0")
+
+
+def _bracket(grid: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Cell index and fractional position of each ``x`` on a strictly increasing ``grid``.
+
+    ``x`` is clamped to ``[grid[0], grid[-1]]``; index ``i`` is in ``[0, n-2]`` and the fraction
+    ``u = (x - grid[i]) / (grid[i+1] - grid[i])`` in ``[0, 1]``.
+    """
+    xc = np.clip(x, grid[0], grid[-1])
+    i = np.clip(np.searchsorted(grid, xc, side="right") - 1, 0, grid.size - 2)
+    u = (xc - grid[i]) / (grid[i + 1] - grid[i])
+    return i, u
+
+
+@dataclass(frozen=True, eq=False)
+class MotorMap:
+    """Rectangular loss map of the drive: loss [W] on a speed x torque grid, both quadrants.
+
+    Attributes:
+        speed_rad_s: Shaft-speed grid [rad/s], 1-D, strictly increasing, starting at 0.
+        torque_nm: Shaft-torque grid [N m], 1-D, strictly increasing, spanning negative
+            (generating) to positive (motoring) values.
+        loss_grid_w: Total drive loss at the grid nodes [W], >= 0, shape
+            ``(speed_rad_s.size, torque_nm.size)``; ``loss_grid_w[i, j]`` belongs to
+            ``(speed_rad_s[i], torque_nm[j])``. (Named ``loss_w`` in the CSV; the method
+            :meth:`loss_w` interpolates it.)
+        source: Where the map came from (file path or description); used in error messages.
+
+    Raises:
+        TwinInputError: On construction, if the grid is invalid (see :meth:`from_csv`).
+    """
+
+    speed_rad_s: np.ndarray
+    torque_nm: np.ndarray
+    loss_grid_w: np.ndarray
+    source: str = field(default="MotorMap")
+
+    def __post_init__(self) -> None:
+        """Convert to read-only float arrays and validate the grid."""
+        arrays = {}
+        for name in ("speed_rad_s", "torque_nm", "loss_grid_w"):
+            arr = np.array(getattr(self, name), dtype=float)  # a private copy
+            arr.setflags(write=False)
+            arrays[name] = arr
+            object.__setattr__(self, name, arr)
+        _validate_grid(arrays["speed_rad_s"], arrays["torque_nm"], arrays["loss_grid_w"], self.source)
+
+    # ---- construction ------------------------------------------------------------------------
+
+    @classmethod
+    def from_model(
+        cls,
+        params: InductionLossParams,
+        speed_rad_s: np.ndarray,
+        torque_nm: np.ndarray,
+    ) -> MotorMap:
+        """Build a map by evaluating :func:`induction_loss_w` at every grid node.
+
+        Args:
+            params: Loss-model coefficients.
+            speed_rad_s: Speed grid [rad/s], 1-D, strictly increasing, from 0.
+            torque_nm: Torque grid [N m], 1-D, strictly increasing, spanning negative to positive.
+
+        Returns:
+            The map; ``loss_grid_w[i, j] = induction_loss_w(speed_rad_s[i], torque_nm[j], params)``.
+        """
+        s = np.asarray(speed_rad_s, dtype=float)
+        t = np.asarray(torque_nm, dtype=float)
+        loss = induction_loss_w(s[:, np.newaxis], t[np.newaxis, :], params)
+        return cls(s, t, np.asarray(loss), source="induction loss model")
+
+    @classmethod
+    def from_csv(cls, path: str | os.PathLike[str]) -> MotorMap:
+        """Read a long-format loss-map CSV.
+
+        Format: lines starting with ``#`` and blank lines are ignored; the first other line is
+        the header, which must contain the columns ``speed_rad_s``, ``torque_nm`` and ``loss_w``
+        (any order, extra columns ignored); then one row per grid node, in any order. Together
+        the rows must form a complete rectangular grid with each (speed, torque) pair exactly
+        once, at least 2 speeds and 2 torques, speeds starting at 0 and torques spanning zero.
+
+        Args:
+            path: CSV file.
+
+        Returns:
+            The map, with ``source`` set to the path.
+
+        Raises:
+            TwinInputError: One-line message naming the file and the problem: file not found or
+                unreadable, no header, missing column, wrong field count, non-numeric or
+                non-finite value, negative loss, duplicate/incomplete/irregular grid, too few
+                grid points.
+        """
+        src = str(path)
+        try:
+            text = Path(path).read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise TwinInputError(f"{src}: motor map file not found") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise TwinInputError(f"{src}: cannot read motor map file ({exc})") from None
+
+        header: list[str] | None = None
+        cols: list[int] = []
+        rows: list[tuple[float, float, float]] = []
+        for line_no, raw in enumerate(text.splitlines(), start=1):
+            line = raw.strip()
+            if not line or line.startswith("#"):
+                continue
+            fields = [f.strip() for f in line.split(",")]
+            if header is None:
+                header = fields
+                missing = [c for c in _MAP_COLUMNS if c not in header]
+                if missing:
+                    raise TwinInputError(
+                        f"{src}: missing column {', '.join(repr(c) for c in missing)} in header "
+                        f"{','.join(header)!r}; expected {','.join(_MAP_COLUMNS)}"
+                    )
+                cols = [header.index(c) for c in _MAP_COLUMNS]
+                continue
+            if len(fields) != len(header):
+                raise TwinInputError(f"{src}: line {line_no}: expected {len(header)} fields, got {len(fields)}")
+            values = []
+            for name, col in zip(_MAP_COLUMNS, cols, strict=True):
+                try:
+                    value = float(fields[col])
+                except ValueError:
+                    raise TwinInputError(
+                        f"{src}: line {line_no}: non-numeric value {fields[col]!r} in column {name!r}"
+                    ) from None
+                if not math.isfinite(value):
+                    raise TwinInputError(
+                        f"{src}: line {line_no}: non-finite value {fields[col]!r} (NaN or inf) in column {name!r}"
+                    )
+                values.append(value)
+            if values[2] < 0.0:
+                raise TwinInputError(f"{src}: line {line_no}: negative loss_w {values[2]!r} W; losses must be >= 0")
+            rows.append((values[0], values[1], values[2]))
+        if header is None:
+            raise TwinInputError(f"{src}: no header line; expected {','.join(_MAP_COLUMNS)}")
+
+        data = np.array(rows, dtype=float).reshape(-1, 3)
+        speeds = np.unique(data[:, 0])
+        torques = np.unique(data[:, 1])
+        if speeds.size < 2 or torques.size < 2:
+            raise TwinInputError(
+                f"{src}: the grid needs at least 2 speeds and at least 2 torques, got {speeds.size} x {torques.size}"
+            )
+        i = np.searchsorted(speeds, data[:, 0])
+        j = np.searchsorted(torques, data[:, 1])
+        counts = np.zeros((speeds.size, torques.size), dtype=int)
+        np.add.at(counts, (i, j), 1)
+        if np.any(counts > 1):
+            k = int(np.argmax(counts.ravel() > 1))
+            s_dup, t_dup = speeds[k // torques.size], torques[k % torques.size]
+            raise TwinInputError(f"{src}: irregular grid: duplicate row for speed {s_dup!r}, torque {t_dup!r}")
+        if np.any(counts == 0):
+            k = int(np.argmax(counts.ravel() == 0))
+            s_gap, t_gap = speeds[k // torques.size], torques[k % torques.size]
+            raise TwinInputError(
+                f"{src}: incomplete grid: {data.shape[0]} rows for {speeds.size} speeds x "
+                f"{torques.size} torques; no row for speed {s_gap!r}, torque {t_gap!r}"
+            )
+        loss = np.empty((speeds.size, torques.size))
+        loss[i, j] = data[:, 2]
+        return cls(speeds, torques, loss, source=src)
+
+    def to_csv(self, path: str | os.PathLike[str], comment: str = "") -> None:
+        """Write the map as long-format CSV, atomically (temporary file + ``os.replace``).
+
+        Rows are ordered by speed, then torque; values use Python's shortest round-trip float
+        repr, so :meth:`from_csv` gives back exactly the same arrays.
+
+        Args:
+            path: Destination file; its folder must exist.
+            comment: Text written first, each line prefixed with ``# `` (provenance).
+        """
+        dest = Path(path)
+        lines = [f"# {c}".rstrip() for c in comment.splitlines()] if comment else []
+        lines.append(",".join(_MAP_COLUMNS))
+        for i, s in enumerate(self.speed_rad_s):
+            s_txt = repr(float(s))
+            for j, t in enumerate(self.torque_nm):
+                lines.append(f"{s_txt},{float(t)!r},{float(self.loss_grid_w[i, j])!r}")
+        fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent)
+        try:
+            with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
+                fh.write("\n".join(lines) + "\n")
+            os.chmod(tmp, 0o644)  # mkstemp makes it 0600; a data file is world-readable
+            os.replace(tmp, dest)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+
+    # ---- evaluation --------------------------------------------------------------------------
+
+    def loss_w(self, speed_rad_s: np.ndarray | float, torque_nm: np.ndarray | float) -> np.ndarray | float:
+        """Drive loss by bilinear interpolation on the grid, clamped to the grid edges.
+
+        Equation, on the cell ``[s_i, s_i+1] x [t_j, t_j+1]`` holding the (clamped) point, with
+        ``u = (w - s_i)/(s_i+1 - s_i)`` and ``v = (T - t_j)/(t_j+1 - t_j)``::
+
+            L = (1-u)(1-v) L[i,j] + u(1-v) L[i+1,j] + (1-u) v L[i,j+1] + u v L[i+1,j+1]
+
+        Negative speeds use point symmetry of the machine, ``L(omega, T) = L(|omega|,
+        sign(omega) T)`` (reverse motoring looks like forward motoring). Points outside the grid
+        take the value at the nearest edge. Vectorised: one ``np.searchsorted`` per axis.
+        Source: the grid (normally ``models/van/motor_map.csv``, from :func:`induction_loss_w`).
+
+        Args:
+            speed_rad_s: Shaft speed omega [rad/s].
+            torque_nm: Shaft torque T [N m] (+ motoring for omega > 0).
+
+        Returns:
+            Loss [W] >= 0, broadcast shape of the inputs (a float for scalar inputs).
+        """
+        w = np.asarray(speed_rad_s, dtype=float)
+        t = np.asarray(torque_nm, dtype=float)
+        w, t = np.broadcast_arrays(w, t)
+        t = np.where(w < 0.0, -t, t)
+        i, u = _bracket(self.speed_rad_s, np.abs(w))
+        j, v = _bracket(self.torque_nm, t)
+        grid = self.loss_grid_w
+        out = (1.0 - u) * ((1.0 - v) * grid[i, j] + v * grid[i, j + 1]) + u * (
+            (1.0 - v) * grid[i + 1, j] + v * grid[i + 1, j + 1]
+        )
+        return out if out.ndim else float(out)
+
+    def electrical_power_w(
+        self, speed_rad_s: np.ndarray | float, torque_nm: np.ndarray | float
+    ) -> np.ndarray | float:
+        """DC-bus power of the drive, ``P_elec = T*omega + P_loss`` [W].
+
+        Positive when drawing from the battery (motoring, or small regenerative torque that does
+        not cover the losses), negative when returning power.
+
+        Args:
+            speed_rad_s: Shaft speed omega [rad/s].
+            torque_nm: Shaft torque T [N m].
+
+        Returns:
+            P_elec [W], broadcast shape of the inputs (a float for scalar inputs).
+        """
+        w = np.asarray(speed_rad_s, dtype=float)
+        t = np.asarray(torque_nm, dtype=float)
+        out = t * w + np.asarray(self.loss_w(w, t))
+        return out if out.ndim else float(out)
+
+    def efficiency(self, speed_rad_s: np.ndarray | float, torque_nm: np.ndarray | float) -> np.ndarray | float:
+        """Drive efficiency, for plotting and reporting (the models use the loss directly).
+
+        Equation, with ``P = T*omega`` and ``L`` the interpolated loss::
+
+            eta = P / (P + L)              motoring   (P > 0)
+            eta = max(0, (|P| - L) / |P|)  generating (P < 0): share of shaft power reaching the bus
+            eta = NaN                      P = 0
+
+        Source: the definitions of motoring and regenerating efficiency; loss from :meth:`loss_w`.
+
+        Args:
+            speed_rad_s: Shaft speed omega [rad/s].
+            torque_nm: Shaft torque T [N m].
+
+        Returns:
+            eta in [0, 1] or NaN [-], broadcast shape of the inputs (a float for scalar inputs).
+        """
+        w = np.asarray(speed_rad_s, dtype=float)
+        t = np.asarray(torque_nm, dtype=float)
+        p_w = t * w
+        loss = np.asarray(self.loss_w(w, t))
+        p_abs = np.abs(p_w)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            motoring = p_w / (p_w + loss)
+            generating = np.maximum(0.0, (p_abs - loss) / p_abs)
+        out = np.where(p_w > 0.0, motoring, np.where(p_w < 0.0, generating, np.nan))
+        return out if out.ndim else float(out)
