@@ -246,7 +246,7 @@ class VehicleParams:
 
     def with_final_ratio(self, final_drive_ratio: float) -> VehicleParams:
         """A copy with another final-drive ratio (validated)."""
-        return apply_overrides(self, [f"driveline.final_drive_ratio={final_drive_ratio!r}"])
+        return apply_overrides(self, [f"driveline.final_drive_ratio={float(final_drive_ratio)!r}"])
 
 
 # ----------------------------------------------------------------------------------------------

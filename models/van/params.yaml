@@ -55,7 +55,7 @@ battery:
   soc_max: 1.0                    # chosen: no charging above full
   soc_min: 0.0                    # chosen: range test ends here at the latest
   min_voltage_v: 90.0             # chosen: cut-off
-  max_voltage_v: 130.0            # chosen
+  max_voltage_v: 140.0            # chosen: above the open-circuit voltage at full charge (E0 + A = 133.5 V)
   max_discharge_current_a: 350.0  # chosen
   max_charge_current_a: 200.0     # chosen
 

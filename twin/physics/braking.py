@@ -1,0 +1,36 @@
+"""Brake blending: how much of a braking demand goes to regeneration and how much to friction brakes.
+
+Series blending: the share `regen_share` of the wheel braking torque is offered to the motor, faded out
+linearly between `regen_fade_start_kph` and `regen_fade_end_kph` (an induction machine cannot brake the
+van to a stop); the motor's generating envelope and the battery's charge acceptance limit it further
+(applied by the caller); the friction brakes take whatever is left. Torques at the wheel, braking < 0.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from twin.config import Braking
+from twin.units import KPH_TO_MPS
+
+
+def regen_fade(speed_mps: ArrayLike, b: Braking) -> np.ndarray:
+    """Fraction (0..1) of the regenerative braking still available at this speed."""
+    v = np.asarray(speed_mps, dtype=float)
+    v1, v0 = b.regen_fade_start_kph * KPH_TO_MPS, b.regen_fade_end_kph * KPH_TO_MPS
+    if v1 <= v0:
+        return (v >= v0).astype(float)
+    return np.clip((v - v0) / (v1 - v0), 0.0, 1.0)
+
+
+def regen_target_wheel_torque_nm(wheel_torque_nm: ArrayLike, speed_mps: ArrayLike, b: Braking) -> np.ndarray:
+    """The part of a wheel torque that is offered to the motor: all of a driving torque, and
+    regen_share x fade of a braking one (before the motor and battery limits)."""
+    t = np.asarray(wheel_torque_nm, dtype=float)
+    return np.where(t >= 0.0, t, t * b.regen_share * regen_fade(speed_mps, b))
+
+
+def friction_brake_torque_nm(wheel_torque_nm: ArrayLike, motor_wheel_torque_nm: ArrayLike) -> np.ndarray:
+    """Friction torque at the wheel (<= 0) that makes up a braking demand the motor does not carry."""
+    return np.minimum(0.0, np.asarray(wheel_torque_nm, dtype=float) - np.asarray(motor_wheel_torque_nm, dtype=float))

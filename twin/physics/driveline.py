@@ -1,0 +1,59 @@
+"""Driveline: gear and final-drive ratios, speeds and torques across them, efficiency losses.
+
+Conventions: speeds are non-negative (forward driving). The torque "at the gearbox input" T_gb is the
+torque the motor-side shaft delivers into the gearbox (positive when driving the wheels). Losses act in
+the direction of the power flow: when driving, the wheel receives less torque than the input sends
+(T_w = T_gb i eta); when regenerating, the input receives less than the wheel sends (T_gb = T_w eta / i).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from twin.config import VehicleParams
+
+
+def overall_ratios(p: VehicleParams) -> np.ndarray:
+    """Motor-to-wheel ratio per gear, i = eps_g eps_d (index 0 = 1st gear)."""
+    return np.asarray(p.driveline.gear_ratios, dtype=float) * p.driveline.final_drive_ratio
+
+
+def efficiency(p: VehicleParams) -> float:
+    """Driveline efficiency eta_t = eta_g eta_d (gearbox times final drive), the same in every gear."""
+    return p.driveline.gearbox_efficiency * p.driveline.final_drive_efficiency
+
+
+def motor_speed_rad_s(wheel_speed_rad_s: ArrayLike, ratio: ArrayLike) -> np.ndarray:
+    """omega_m = i omega_w [rad/s]."""
+    return np.asarray(wheel_speed_rad_s, dtype=float) * np.asarray(ratio, dtype=float)
+
+
+def input_torque_from_wheel_nm(wheel_torque_nm: ArrayLike, ratio: ArrayLike, eta: float) -> np.ndarray:
+    """Torque needed at the gearbox input for a wheel torque: T_w/(i eta) driving, T_w eta/i braking.
+
+    Where `ratio` is 0 (disconnected) the result is 0.
+    """
+    t = np.asarray(wheel_torque_nm, dtype=float)
+    i = np.asarray(ratio, dtype=float)
+    safe_i = np.where(i > 0.0, i, 1.0)
+    out = np.where(t >= 0.0, t / (safe_i * eta), t * eta / safe_i)
+    return np.where(i > 0.0, out, 0.0)
+
+
+def wheel_torque_from_input_nm(input_torque_nm: ArrayLike, ratio: ArrayLike, eta: float) -> np.ndarray:
+    """Inverse of `input_torque_from_wheel_nm`: T_gb i eta driving, T_gb i / eta braking."""
+    t = np.asarray(input_torque_nm, dtype=float)
+    i = np.asarray(ratio, dtype=float)
+    return np.where(t >= 0.0, t * i * eta, t * i / eta)
+
+
+def driveline_loss_w(input_torque_nm: ArrayLike, motor_speed: ArrayLike, ratio: ArrayLike, eta: float) -> np.ndarray:
+    """Power lost in gearbox and final drive, P = T_gb omega_m - T_w omega_w >= 0 [W].
+
+    Equals T_gb omega_m (1 - eta) when driving and |T_gb omega_m| (1/eta - 1) when regenerating.
+    """
+    t = np.asarray(input_torque_nm, dtype=float)
+    w = np.asarray(motor_speed, dtype=float)
+    del ratio  # the loss does not depend on the ratio once the input power is known
+    return np.where(t >= 0.0, t * w * (1.0 - eta), -t * w * (1.0 / eta - 1.0))
