@@ -1,0 +1,48 @@
+"""Benchmark of the backward model: run time per cycle and a 100-ratio x 3-cycle sweep.
+
+    python benchmarks/bench_backward.py [--repeat 50]
+
+Targets (2-core CI machine): <= 1 ms per WLTC cycle, <= 0.2 s for the sweep. Prints the median of
+repeated runs (after a warm-up run that reads the motor map).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+import twin
+from twin.backward import sweep_backward
+
+
+def _median_s(fn, repeat: int) -> float:
+    fn()
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=50)
+    args = ap.parse_args()
+    p = twin.load_vehicle()
+    print(f"{'cycle':<8} {'run [ms]':>9}  (median of {args.repeat})")
+    for name in ("nedc", "wltc1", "wltc2", "wltc3a", "wltc3b"):
+        cyc = twin.load_cycle(name)
+        t = _median_s(lambda: twin.run_backward(p, cyc), args.repeat)
+        print(f"{name:<8} {t * 1e3:>9.3f}")
+    frs = np.linspace(3.0, 5.0, 100)
+    cycles = [twin.load_cycle(n) for n in ("nedc", "wltc2", "wltc3b")]
+    t = _median_s(lambda: [sweep_backward(p, c, frs) for c in cycles], max(3, args.repeat // 10))
+    print(f"sweep 100 final ratios x 3 cycles (nedc, wltc2, wltc3b): {t:.3f} s (target <= 0.2 s)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,99 @@
+"""The van's component models built once from its parameters, shared by the backward and forward models.
+
+`build_components(params)` turns the validated parameters into ready-to-use objects (road-load
+coefficients, inertias, motor loss map, battery constants, gear schedule). No equation is written
+here: each object comes from its `twin.physics` module. Results are cached per parameter set, so a
+sweep over many runs reads the motor map once.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from twin import gears
+from twin.config import VehicleParams
+from twin.errors import TwinInputError
+from twin.physics import battery, driveline, motor, road_load, vehicle
+
+
+@dataclass(frozen=True, eq=False)
+class Components:
+    """Everything a model needs besides the cycle."""
+
+    params: VehicleParams
+    road: road_load.RoadLoadCoefficients
+    inertias: vehicle.RotatingInertias
+    ratios: np.ndarray  # overall ratio per gear, index 0 = 1st gear
+    eta: float  # driveline efficiency
+    motor_map: motor.MotorMap
+    battery: battery.TremblayParams
+    battery_limits: battery.BatteryLimits
+    schedule: gears.ShiftSchedule
+
+    @property
+    def n_gears(self) -> int:
+        """Number of forward gears."""
+        return int(self.ratios.size)
+
+    def drive_torque_limit_nm(self, motor_speed_rad_s):  # noqa: ANN001, ANN201 - float or array
+        """Motoring envelope at a motor speed (magnitude)."""
+        m = self.params.motor
+        return motor.torque_limit_nm(motor_speed_rad_s, m.peak_torque_nm, m.peak_power_w, m.max_speed_rad_s)
+
+    def regen_torque_limit_nm(self, motor_speed_rad_s):  # noqa: ANN001, ANN201
+        """Generating envelope at a motor speed (magnitude)."""
+        m = self.params.motor
+        if m.regen_peak_torque_nm <= 0.0 or m.regen_peak_power_w <= 0.0:
+            return np.zeros_like(np.asarray(motor_speed_rad_s, dtype=float))
+        return motor.torque_limit_nm(motor_speed_rad_s, m.regen_peak_torque_nm, m.regen_peak_power_w,
+                                     m.max_speed_rad_s)
+
+
+_MAP_CACHE: dict[tuple[str, float, int], motor.MotorMap] = {}
+_CACHE: dict[int, tuple[VehicleParams, Components]] = {}
+
+
+def load_motor_map(path: str | os.PathLike[str]) -> motor.MotorMap:
+    """Read a motor loss map, cached by path and modification time."""
+    p = Path(path)
+    try:
+        st = p.stat()
+    except OSError:
+        raise TwinInputError(f"motor map file '{p}' does not exist (motor.map_file)") from None
+    key = (str(p), st.st_mtime, st.st_size)
+    if key not in _MAP_CACHE:
+        _MAP_CACHE[key] = motor.MotorMap.from_csv(p)
+    return _MAP_CACHE[key]
+
+
+def build_components(p: VehicleParams) -> Components:
+    """Build (or fetch from the cache) the component models of a parameter set."""
+    hit = _CACHE.get(id(p))
+    if hit is not None and hit[0] is p:
+        return hit[1]
+    b = p.battery
+    comps = Components(
+        params=p,
+        road=road_load.road_load_coefficients(p),
+        inertias=vehicle.rotating_inertias(p),
+        ratios=driveline.overall_ratios(p),
+        eta=driveline.efficiency(p),
+        motor_map=load_motor_map(p.motor_map_path),
+        battery=battery.tremblay_params_from_datasheet(
+            v_full_v=b.full_voltage_v, v_exp_v=b.exponential_voltage_v, v_nom_v=b.nominal_voltage_v,
+            q_ah=b.max_capacity_ah, q_nom_ah=b.nominal_capacity_ah, q_exp_ah=b.exponential_capacity_ah,
+            r_ohm=b.internal_resistance_ohm, i_nom_a=b.nominal_current_a, tau_s=b.response_time_s),
+        battery_limits=battery.BatteryLimits(
+            v_min_v=b.min_voltage_v, v_max_v=b.max_voltage_v,
+            i_discharge_max_a=b.max_discharge_current_a, i_charge_max_a=b.max_charge_current_a,
+            soc_max=b.soc_max, soc_min=b.soc_min),
+        schedule=gears.ShiftSchedule(upshift_kph=p.gears.upshift_kph, downshift_kph=p.gears.downshift_kph),
+    )
+    if len(_CACHE) > 64:
+        _CACHE.clear()
+    _CACHE[id(p)] = (p, comps)
+    return comps

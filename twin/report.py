@@ -1,0 +1,88 @@
+"""Readable text tables of run summaries (the CLI prints them)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+ROWS: list[tuple[str, str, str]] = [
+    ("cycle", "cycle", "s"),
+    ("final_ratio", "final ratio", ".3f"),
+    ("gear_strategy", "gear strategy", "s"),
+    ("duration_s", "duration [s]", ".0f"),
+    ("distance_km", "distance [km]", ".3f"),
+    ("energy_wheel_positive_wh", "wheel energy, traction [Wh]", ".1f"),
+    ("energy_wheel_negative_wh", "wheel energy, braking [Wh]", ".1f"),
+    ("energy_battery_discharge_wh", "battery discharge [Wh]", ".1f"),
+    ("energy_battery_regen_wh", "battery regeneration [Wh]", ".1f"),
+    ("energy_battery_net_wh", "battery net [Wh]", ".1f"),
+    ("consumption_wh_per_km", "consumption [Wh/km]", ".1f"),
+    ("soc_start", "SOC start [%]", "pct"),
+    ("soc_end", "SOC end [%]", "pct"),
+    ("losses_wh.driveline", "loss driveline [Wh]", ".1f"),
+    ("losses_wh.motor", "loss motor+inverter [Wh]", ".1f"),
+    ("losses_wh.battery", "loss battery [Wh]", ".1f"),
+    ("losses_wh.friction_brake", "friction brakes [Wh]", ".1f"),
+    ("audit_residual_pct", "energy audit residual [%]", ".2e"),
+    ("trace.infeasible_s", "cannot follow the trace [s]", ".0f"),
+    ("trace.max_shortfall_kw", "largest power shortfall [kW]", ".2f"),
+    ("trace.max_shortfall_kmh_per_s", "largest shortfall [km/h per s]", ".2f"),
+    ("trace.overspeed_s", "above motor speed limit [s]", ".0f"),
+    ("trace.rmse_kmh", "speed error RMS [km/h]", ".3f"),
+    ("trace.max_error_kmh", "speed error max [km/h]", ".2f"),
+    ("trace.time_outside_tolerance_s", "outside the ±2 km/h band [s]", ".1f"),
+    ("drive_quality.IWR_pct", "IWR [%]", ".2f"),
+    ("drive_quality.RMSSE_kmh", "RMSSE [km/h]", ".3f"),
+    ("drive_quality.pass", "GTR 15 drive quality", "pass"),
+    ("runtime_s", "run time [s]", ".3f"),
+]
+
+
+def _get(d: dict[str, Any], dotted: str) -> Any:
+    node: Any = d
+    for key in dotted.split("."):
+        if not isinstance(node, dict) or key not in node:
+            return None
+        node = node[key]
+    return node
+
+
+def _fmt(x: Any, spec: str) -> str:
+    if x is None:
+        return "-"
+    if spec == "s":
+        return str(x)
+    if spec == "pct":
+        return f"{100.0 * x:.3f}"
+    if spec == "pass":
+        return "pass" if x else "FAIL"
+    try:
+        return format(float(x), spec)
+    except (TypeError, ValueError):
+        return str(x)
+
+
+def format_summaries(summaries: list[dict[str, Any]], titles: list[str] | None = None,
+                     difference: bool = False) -> str:
+    """A table with one column per summary (and a difference column for two of them)."""
+    titles = titles or [s.get("model", "") for s in summaries]
+    rows = []
+    for key, name, spec in ROWS:
+        vals = [_get(s, key) for s in summaries]
+        if all(v is None for v in vals):
+            continue
+        cells = [_fmt(v, spec) for v in vals]
+        if difference and len(vals) == 2:
+            a, b = vals
+            if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool) \
+                    and spec not in ("s", "pass"):
+                d = (b - a) * (100.0 if spec == "pct" else 1.0)
+                rel = f" ({100.0 * (b - a) / abs(a):+.2f} %)" if a not in (0, 0.0) and spec != "pct" else ""
+                cells.append(f"{d:+.4g}{rel}")
+            else:
+                cells.append("")
+        rows.append([name] + cells)
+    head = ["quantity"] + titles + (["difference (2nd - 1st)"] if difference and len(summaries) == 2 else [])
+    widths = [max(len(r[i]) for r in rows + [head]) for i in range(len(head))]
+    line = lambda r: "  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths)))  # noqa: E731
+    out = [line(head), "  ".join("-" * w for w in widths)] + [line(r) for r in rows]
+    return "\n".join(out)
