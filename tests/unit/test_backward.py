@@ -1,0 +1,142 @@
+"""Backward model: wheel energy vs an independent loop, energy audit, feasibility reporting, sweeps."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tests.conftest import write_cycle_csv
+from twin.backward import run_backward, sweep_backward
+from twin.config import apply_overrides
+from twin.cycles import load_cycle
+
+UNIT_MASS_FACTOR = ["vehicle.mass_factor_wheels=1.0", "vehicle.mass_factor_motor_coef=0.0"]
+
+
+def _plain_loop_wheel_energy_wh(t, v_mps, m, mu, g, rho, cd, area):
+    """Positive and negative wheel energy, written out second by second (no project functions)."""
+    pos = neg = 0.0
+    for k in range(len(t) - 1):
+        dt = t[k + 1] - t[k]
+        vbar = 0.5 * (v_mps[k] + v_mps[k + 1])
+        a = (v_mps[k + 1] - v_mps[k]) / dt
+        f = (mu * m * g if vbar > 0 else 0.0) + 0.5 * rho * cd * area * vbar * vbar + m * a
+        e = f * vbar * dt
+        if e > 0:
+            pos += e
+        else:
+            neg += e
+    return pos / 3600.0, neg / 3600.0
+
+
+@pytest.mark.parametrize("name", ["nedc", "wltc2", "wltc3b"])
+def test_wheel_energy_demand_matches_independent_loop(van_params, name):
+    """Demand at the wheels with mass factor 1 equals a hand-written loop to 0.1 %."""
+    p = apply_overrides(van_params, UNIT_MASS_FACTOR)
+    cyc = load_cycle(name)
+    res = run_backward(p, cyc)
+    pos, _ = _plain_loop_wheel_energy_wh(cyc.time_s, cyc.speed_mps, 1370.0, 0.015, 9.81, 1.225, 0.436, 2.15)
+    assert res.summary["energy_wheel_demand_positive_wh"] == pytest.approx(pos, rel=1e-3)
+
+
+def test_wheel_energy_achieved_on_feasible_cycle(van_params, tmp_path):
+    """On the urban part of NEDC (which the van can follow) achieved = demand = the loop, 0.1 %."""
+    nedc = load_cycle("nedc")
+    keep = nedc.time_s <= 780.0
+    path = write_cycle_csv(tmp_path / "ece.csv", nedc.time_s[keep], nedc.speed_kph[keep])
+    cyc = load_cycle(path)
+    p = apply_overrides(van_params, UNIT_MASS_FACTOR)
+    res = run_backward(p, cyc)
+    pos, neg = _plain_loop_wheel_energy_wh(cyc.time_s, cyc.speed_mps, 1370.0, 0.015, 9.81, 1.225, 0.436, 2.15)
+    assert res.summary["trace"]["infeasible_s"] == 0
+    assert res.summary["energy_wheel_positive_wh"] == pytest.approx(pos, rel=1e-3)
+    assert res.summary["energy_wheel_negative_wh"] == pytest.approx(neg, rel=1e-3)
+
+
+@pytest.mark.parametrize("name", ["nedc", "wltc1", "wltc2", "wltc3a", "wltc3b"])
+@pytest.mark.parametrize("fr", [4.3, 3.54])
+def test_energy_audit_closes(van_params, name, fr):
+    """Battery energy = wheel + driveline + motor + battery + friction + motor-side inertia, 0.01 %."""
+    res = run_backward(van_params.with_final_ratio(fr), load_cycle(name))
+    s = res.summary
+    rhs = (s["energy_wheel_positive_wh"] + s["energy_wheel_negative_wh"] + sum(s["losses_wh"].values())
+           + s["motor_side_inertia_wh"])
+    assert s["energy_battery_net_wh"] == pytest.approx(rhs, rel=1e-4)
+    assert abs(s["audit_residual_pct"]) < 0.01
+    # every loss is a dissipation
+    assert all(v >= 0.0 for v in s["losses_wh"].values())
+
+
+def test_audit_terms_per_sample(van_params):
+    """The power terms add up sample by sample, not only in total."""
+    r = run_backward(van_params, load_cycle("wltc3b")).series
+    lhs = r["battery_internal_power_w"]
+    rhs = (r["wheel_power_w"] + r["driveline_loss_w"] + r["motor_loss_w"] + r["battery_loss_w"]
+           + r["friction_brake_loss_w"] + r["motor_side_inertia_power_w"])
+    np.testing.assert_allclose(lhs, rhs, rtol=1e-9, atol=1e-6)
+
+
+def test_infeasible_trace_reported(van_params, tmp_path):
+    """A 150 km/h plateau is beyond the van: the seconds are counted and the energy uses capped torque."""
+    t = np.arange(0, 201, 1.0)
+    v = np.clip(t * 3.0, 0, 150.0)
+    v[-30:] = np.linspace(150, 0, 30)
+    cyc = load_cycle(write_cycle_csv(tmp_path / "fast.csv", t, v))
+    s = run_backward(van_params, cyc, "schedule").summary
+    assert s["trace"]["infeasible_s"] > 60
+    assert s["trace"]["max_shortfall_kw"] > 5.0
+    assert s["warnings"] and "cannot follow" in s["warnings"][0]
+    assert s["energy_wheel_positive_wh"] < s["energy_wheel_demand_positive_wh"]
+    assert abs(s["audit_residual_pct"]) < 0.01
+
+
+def test_motor_within_envelope(van_params):
+    """The motor never exceeds its torque envelope, whatever the trace asks."""
+    from twin.components import build_components
+
+    r = run_backward(van_params, load_cycle("wltc3b")).series
+    c = build_components(van_params)
+    lim = c.drive_torque_limit_nm(r["motor_speed_rad_s"])
+    assert np.all(r["motor_torque_nm"] <= lim + 1e-9)
+    assert np.all(r["motor_torque_nm"] >= -c.regen_torque_limit_nm(r["motor_speed_rad_s"]) - 1e-9)
+
+
+def test_soc_never_above_max_and_falls(van_params):
+    """Starting full, the battery never charges above soc_max; SOC end < start."""
+    s = run_backward(van_params, load_cycle("nedc"))
+    assert s.series["battery_soc"].max() <= van_params.battery.soc_max + 1e-9
+    assert s.summary["soc_end"] < s.summary["soc_start"]
+
+
+def test_sweep_matches_single_runs(van_params):
+    """The ratio-vectorised sweep gives the same numbers as separate runs."""
+    cyc = load_cycle("wltc2")
+    frs = [3.2, 3.54, 4.3, 4.8]
+    sw = sweep_backward(van_params, cyc, np.array(frs))
+    for fr, s in zip(frs, sw):
+        one = run_backward(van_params.with_final_ratio(fr), cyc).summary
+        assert s["energy_battery_net_wh"] == pytest.approx(one["energy_battery_net_wh"], rel=1e-12)
+        assert s["trace"]["infeasible_s"] == one["trace"]["infeasible_s"]
+
+
+def test_deterministic(van_params):
+    """Same inputs, identical numbers."""
+    a = run_backward(van_params, load_cycle("wltc3b")).series
+    b = run_backward(van_params, load_cycle("wltc3b")).series
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k])
+
+
+def test_shorter_ratio_saves_energy_on_urban_nedc(van_params):
+    """The study's headline on the part of NEDC both axles can follow (the four ECE cycles, same
+    prescribed gears, same wheel energy): 3.54 needs less battery energy than 4.3."""
+    from twin.cycles import Cycle
+
+    n = load_cycle("nedc")
+    k = n.time_s <= 780.0
+    ece = Cycle("nedc", n.time_s[k], n.speed_mps[k])
+    a = run_backward(van_params.with_final_ratio(4.3), ece).summary
+    b = run_backward(van_params.with_final_ratio(3.54), ece).summary
+    assert a["trace"]["infeasible_s"] == 0 and b["trace"]["infeasible_s"] == 0
+    assert b["energy_wheel_positive_wh"] == pytest.approx(a["energy_wheel_positive_wh"], rel=1e-9)
+    assert b["energy_battery_net_wh"] < a["energy_battery_net_wh"]

@@ -1,0 +1,356 @@
+"""The backward (quasi-static) model: the speed trace is imposed, the powertrain is solved backwards.
+
+Pipeline, vectorised over the whole cycle (and over several final ratios at once for sweeps):
+
+    speed trace -> acceleration -> forces -> wheel torque and speed -> gear -> motor operating point
+    -> feasibility against the motor envelope -> motor losses -> battery power, current, SOC
+
+Discretisation (stated once, used everywhere): the cycle's samples t_0..t_N bound N intervals. On
+interval k the speed is the mean v_k = (v(t_k) + v(t_k+1))/2 and the acceleration the forward
+difference a_k = (v(t_k+1) - v(t_k))/(t_k+1 - t_k), both constant over the interval (the GTR 15
+Annex 7 convention); the distance is then exactly the trapezoidal distance of the trace. Each row of
+the time series is one interval, labelled with its start time.
+
+Inertia: the paper's mass factor (eq. 5) is split into its wheel part, applied at the wheels, and its
+motor part, applied at the motor shaft ahead of the gearbox (`twin.physics.vehicle`), which is where
+the forward MuJoCo model has it too.
+
+The model does not pretend: where the trace asks for more than the motor can give in the chosen
+gear, the motor torque is capped at its envelope, the shortfall is recorded and the energy is that of
+the capped torque; the summary counts those seconds and warns.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from twin import gears as gearlib
+from twin.components import Components, build_components
+from twin.config import VehicleParams
+from twin.cycles import Cycle
+from twin.errors import TwinInputError
+from twin.physics import battery as batt
+from twin.physics import braking, driveline, road_load
+from twin.units import J_TO_WH, MPS_TO_KPH
+
+SHORTFALL_TOL_NM = 1e-6  # wheel torque shortfall below this is numerical noise
+
+
+@dataclass
+class RunResult:
+    """A run's time series (arrays, one row per interval or control step) and its summary."""
+
+    series: dict[str, np.ndarray]
+    summary: dict[str, Any]
+    params: VehicleParams | None = None
+    extras: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def timeseries(self):  # noqa: ANN201 - pandas imported lazily
+        """The time series as a pandas DataFrame (columns carry their units)."""
+        import pandas as pd
+
+        return pd.DataFrame({k: np.asarray(v) for k, v in self.series.items()})
+
+
+def cycle_intervals(cycle: Cycle) -> dict[str, np.ndarray]:
+    """Interval quantities of a trace: start time, step, mean speed, acceleration, mean grade."""
+    t = np.asarray(cycle.time_s, dtype=float)
+    v = np.asarray(cycle.speed_mps, dtype=float)
+    g = np.asarray(cycle.grade, dtype=float)
+    dt = np.diff(t)
+    return {
+        "time_s": t[:-1],
+        "dt_s": dt,
+        "speed_mps": 0.5 * (v[:-1] + v[1:]),
+        "accel_mps2": np.diff(v) / dt,
+        "grade": 0.5 * (g[:-1] + g[1:]),
+    }
+
+
+def wheel_force_demand_n(c: Components, speed_mps: np.ndarray, accel_mps2: np.ndarray,
+                         grade: np.ndarray) -> np.ndarray:
+    """Force the wheels must deliver to follow the trace: road load + grade + wheel-side inertia [N]."""
+    p = c.params
+    m_ws = p.vehicle.mass_kg * p.vehicle.mass_factor_wheels
+    return (road_load.road_load_force_n(speed_mps, c.road)
+            + road_load.grade_force_n(p.vehicle.mass_kg, p.environment.gravity_mps2, grade)
+            + m_ws * accel_mps2)
+
+
+def powertrain_point(c: Components, speed_mps: np.ndarray, accel_mps2: np.ndarray, wheel_torque_nm: np.ndarray,
+                     ratio: np.ndarray, regen_allowed: np.ndarray | float = 1.0,
+                     with_losses: bool = True) -> dict[str, np.ndarray]:
+    """Solve one operating point per element: motor torque within its envelope, brake split, powers.
+
+    Args:
+        c: component models.
+        speed_mps: vehicle speed (>= 0).
+        accel_mps2: vehicle acceleration.
+        wheel_torque_nm: total torque the driven wheels must deliver (demand; braking < 0).
+        ratio: overall ratio motor/wheel of the engaged gear; 0 = disconnected (neutral, clutch out).
+        regen_allowed: 1 where the battery accepts charge, 0 where it does not.
+        with_losses: also evaluate the motor loss map (not needed to rank feasibility).
+
+    Returns:
+        Arrays: motor speed/torque, gearbox input torque, motor-side wheel torque, friction torque,
+        achieved wheel torque, shortfall, and (with_losses) every power term [W].
+    """
+    p = c.params
+    r = p.vehicle.wheel_radius_m
+    j_m = c.inertias.motor_side_kg_m2
+    connected = ratio > 0.0
+    w_wheel = speed_mps / r
+    w_m = w_wheel * ratio
+    alpha_m = accel_mps2 / r * ratio
+    t_target = braking.regen_target_wheel_torque_nm(wheel_torque_nm, speed_mps, p.braking)
+    t_target = np.where(wheel_torque_nm < 0.0, t_target * regen_allowed, t_target)
+    t_gb_des = driveline.input_torque_from_wheel_nm(t_target, ratio, c.eta)
+    t_m_des = np.where(connected, j_m * alpha_m + t_gb_des, 0.0)
+    t_up = c.drive_torque_limit_nm(w_m)
+    t_lo = -c.regen_torque_limit_nm(w_m)
+    t_m = np.where(connected, np.clip(t_m_des, t_lo, t_up), 0.0)
+    t_gb = np.where(connected, t_m - j_m * alpha_m, 0.0)
+    t_w_mot = np.where(connected, driveline.wheel_torque_from_input_nm(t_gb, ratio, c.eta), 0.0)
+    t_fric = braking.friction_brake_torque_nm(wheel_torque_nm, t_w_mot)
+    t_ach = t_w_mot + t_fric
+    out = {
+        "motor_speed_rad_s": w_m,
+        "motor_torque_nm": t_m,
+        "motor_torque_demand_nm": t_m_des,
+        "gearbox_input_torque_nm": t_gb,
+        "wheel_torque_motor_nm": t_w_mot,
+        "friction_brake_torque_nm": t_fric,
+        "wheel_torque_nm": t_ach,
+        "shortfall_torque_nm": wheel_torque_nm - t_ach,
+        "overspeed": w_m > p.motor.max_speed_rad_s,
+    }
+    if with_losses:
+        p_mech = t_m * w_m
+        loss = c.motor_map.loss_w(w_m, t_m)
+        out.update({
+            "motor_power_mech_w": p_mech,
+            "motor_loss_w": loss,
+            "motor_power_elec_w": p_mech + loss,
+            "driveline_loss_w": driveline.driveline_loss_w(t_gb, w_m, c.eta),
+            "motor_side_inertia_power_w": np.where(connected, j_m * alpha_m * w_m, 0.0),
+            "friction_brake_loss_w": -t_fric * w_wheel,
+            "wheel_power_w": t_ach * w_wheel,
+        })
+    return out
+
+
+def _nearest_feasible(selected: np.ndarray, feasible_by_gear: np.ndarray) -> np.ndarray:
+    """Where the selected gear (1..n, 0 = neutral) is infeasible, take the nearest feasible gear
+    (lower first on a tie); keep it where no gear is feasible."""
+    n = feasible_by_gear.shape[0]
+    g_idx = np.arange(1, n + 1).reshape((n,) + (1,) * (feasible_by_gear.ndim - 1))
+    dist = np.abs(g_idx - selected[None]) + 0.1 * (g_idx > selected[None])
+    dist = np.where(feasible_by_gear, dist, np.inf)
+    best = np.argmin(dist, axis=0) + 1
+    sel_ok = np.take_along_axis(feasible_by_gear, np.clip(selected - 1, 0, n - 1)[None], axis=0)[0]
+    keep = (selected == 0) | sel_ok | ~feasible_by_gear.any(axis=0)
+    return np.where(keep, selected, best)
+
+
+def select_gears(c: Components, strategy: str, iv: dict[str, np.ndarray], wheel_torque_nm: np.ndarray,
+                 final_ratio_scale: np.ndarray) -> np.ndarray:
+    """Gear per interval (shape of wheel_torque_nm; 0 = disconnected) for a resolved strategy.
+
+    `final_ratio_scale` (k, 1) multiplies the overall ratios (for sweeps over the final ratio).
+    """
+    n = c.n_gears
+    shape = wheel_torque_nm.shape
+    v, a = iv["speed_mps"], iv["accel_mps2"]
+    if strategy == "nedc":
+        t_mid = iv["time_s"] + 0.5 * iv["dt_s"]
+        return np.broadcast_to(gearlib.nedc_gear_schedule(t_mid), shape).astype(int)
+    moving = v > 0.0
+    # per-gear evaluation: feasibility, and (for 'optimal') battery-side power
+    ratios = c.ratios.reshape((n,) + (1,) * len(shape)) * final_ratio_scale[None]
+    per = powertrain_point(c, v[None], a[None], wheel_torque_nm[None], np.broadcast_to(ratios, (n,) + shape),
+                           with_losses=(strategy == "optimal"))
+    feasible = (per["shortfall_torque_nm"] <= SHORTFALL_TOL_NM) & ~per["overspeed"]
+    if strategy == "schedule":
+        base = gearlib.schedule_gears_vectorised(v, c.schedule)
+        sel = np.broadcast_to(base, shape).astype(int)
+    elif strategy.startswith("fixed:"):
+        return np.where(moving, int(strategy.split(":")[1]), 0) * np.ones(shape, dtype=int)
+    elif strategy == "optimal":
+        shortfall_w = np.maximum(per["shortfall_torque_nm"], 0.0) * (v / c.params.vehicle.wheel_radius_m)[None]
+        flat = (n, -1)
+        sel = gearlib.optimal_gears(np.broadcast_to(per["motor_power_elec_w"], (n,) + shape).reshape(flat),
+                                    feasible.reshape(flat),
+                                    shortfall_w_by_gear=np.broadcast_to(shortfall_w, (n,) + shape).reshape(flat))
+        sel = np.asarray(sel, dtype=int).reshape(shape)
+    else:  # parse_strategy guarantees one of the above
+        raise TwinInputError(f"unknown gear strategy {strategy!r}")
+    sel = _nearest_feasible(sel, feasible)
+    return np.where(moving, sel, 1)
+
+
+def _evaluate(c: Components, iv: dict[str, np.ndarray], strategy: str, fr_scale: np.ndarray) -> dict[str, np.ndarray]:
+    """Whole backward pipeline on arrays of shape (k, N): k final ratios x N intervals."""
+    p = c.params
+    v, a, dt = iv["speed_mps"], iv["accel_mps2"], iv["dt_s"]
+    f_w = wheel_force_demand_n(c, v, a, iv["grade"])
+    t_w = np.broadcast_to(f_w * p.vehicle.wheel_radius_m, (fr_scale.shape[0], v.size))
+    gear = select_gears(c, strategy, iv, t_w, fr_scale)
+    ratio_of_gear = np.concatenate([[0.0], c.ratios])
+    ratio = ratio_of_gear[gear] * fr_scale
+    regen_ok = np.ones_like(t_w)
+    b = p.battery
+    for _ in range(2):  # second pass only where the battery refused charge (SOC at its maximum)
+        pt = powertrain_point(c, v, a, t_w, ratio, regen_allowed=regen_ok)
+        bt = batt.simulate_power_profile(pt["motor_power_elec_w"], dt, c.battery, c.battery_limits, b.soc_initial)
+        refused = (bt["charge_accepted_fraction"] < 1.0) & (pt["motor_power_elec_w"] < 0.0) & (regen_ok > 0.0)
+        if not refused.any():
+            break
+        regen_ok = np.where(refused, 0.0, regen_ok)
+    pt["gear"] = gear
+    pt["ratio"] = ratio
+    pt["wheel_torque_demand_nm"] = t_w
+    pt["wheel_force_demand_n"] = np.broadcast_to(f_w, t_w.shape)
+    pt["wheel_power_demand_w"] = t_w * (v / p.vehicle.wheel_radius_m)
+    pt["regen_allowed"] = regen_ok
+    for k in ("current_a", "voltage_v", "soc", "loss_w", "internal_power_w", "terminal_power_w", "feasible",
+              "over_current", "under_voltage", "over_voltage"):
+        pt["battery_" + k] = bt[k]
+    pt["battery_soc_end"] = bt.get("soc_end")
+    return pt
+
+
+def _summaries(c: Components, iv: dict[str, np.ndarray], pt: dict[str, np.ndarray], cycle: Cycle,
+               strategy: str, fr: np.ndarray) -> list[dict[str, Any]]:
+    """Summary dict per final ratio (row of the (k, N) arrays)."""
+    p = c.params
+    dt = iv["dt_s"]
+    v = iv["speed_mps"]
+    wh = lambda x: (x * dt).sum(axis=-1) * J_TO_WH  # noqa: E731 - local integral helper
+
+    infeasible = (pt["shortfall_torque_nm"] > SHORTFALL_TOL_NM) | (pt["overspeed"] & (v > 0))
+    short_w = np.maximum(pt["shortfall_torque_nm"], 0.0) * v / p.vehicle.wheel_radius_m
+    short_n = np.maximum(pt["shortfall_torque_nm"], 0.0) / p.vehicle.wheel_radius_m
+    m_eq = p.vehicle.mass_kg * (p.vehicle.mass_factor_wheels + p.vehicle.mass_factor_motor_coef * pt["ratio"] ** 2)
+    decel_deficit_kph_per_s = short_n / m_eq * MPS_TO_KPH
+    batt_lim = ~pt["battery_feasible"] | pt["battery_over_current"] | pt["battery_under_voltage"] | pt["battery_over_voltage"]
+
+    e_int = pt["battery_internal_power_w"]
+    terms = {
+        "wheel": wh(pt["wheel_power_w"]),
+        "motor_side_inertia": wh(pt["motor_side_inertia_power_w"]),
+        "driveline": wh(pt["driveline_loss_w"]),
+        "motor": wh(pt["motor_loss_w"]),
+        "battery": wh(pt["battery_loss_w"]),
+        "friction_brake": wh(pt["friction_brake_loss_w"]),
+    }
+    dist_km = float((v * dt).sum()) / 1000.0
+    out = []
+    for k in range(fr.size):
+        e_dis = float(wh(np.maximum(e_int[k], 0.0)))
+        e_reg = float(wh(np.minimum(e_int[k], 0.0)))
+        e_net = e_dis + e_reg
+        balance = sum(float(t[k]) for t in terms.values())
+        inf_k = infeasible[k]
+        first = float(iv["time_s"][inf_k][0]) if inf_k.any() else None
+        summary = {
+            "model": "backward",
+            "cycle": cycle.name,
+            "final_ratio": float(fr[k]),
+            "gear_strategy": strategy,
+            "duration_s": float(cycle.duration_s),
+            "distance_km": dist_km,
+            "energy_wheel_positive_wh": float(wh(np.maximum(pt["wheel_power_w"][k], 0.0))),
+            "energy_wheel_negative_wh": float(wh(np.minimum(pt["wheel_power_w"][k], 0.0))),
+            "energy_wheel_demand_positive_wh": float(wh(np.maximum(pt["wheel_power_demand_w"][k], 0.0))),
+            "energy_battery_discharge_wh": e_dis,
+            "energy_battery_regen_wh": e_reg,
+            "energy_battery_net_wh": e_net,
+            "energy_battery_terminal_net_wh": float(wh(pt["battery_terminal_power_w"][k])),
+            "consumption_wh_per_km": e_net / dist_km if dist_km > 0 else float("nan"),
+            "soc_start": float(p.battery.soc_initial),
+            "soc_end": float(pt["battery_soc"][k][-1]) if pt["battery_soc"].shape[-1] else float(p.battery.soc_initial),
+            "losses_wh": {name: float(terms[name][k]) for name in ("driveline", "motor", "battery", "friction_brake")},
+            "motor_side_inertia_wh": float(terms["motor_side_inertia"][k]),
+            "audit_residual_pct": 100.0 * (e_net - balance) / max(abs(e_dis), 1e-12),
+            "trace": {
+                "infeasible_s": float(dt[inf_k].sum()),
+                "max_shortfall_kw": float(short_w[k].max(initial=0.0)) / 1000.0,
+                "max_shortfall_kmh_per_s": float(decel_deficit_kph_per_s[k].max(initial=0.0)),
+                "first_infeasible_s": first,
+                "overspeed_s": float(dt[(pt["overspeed"][k]) & (v > 0)].sum()),
+                "battery_limit_s": float(dt[batt_lim[k]].sum()),
+            },
+        }
+        summary["warnings"] = run_warnings(summary)
+        out.append(summary)
+    return out
+
+
+def run_warnings(summary: dict[str, Any]) -> list[str]:
+    """Plain-language warnings for a summary (the CLI prints them)."""
+    w = []
+    tr = summary["trace"]
+    if tr["infeasible_s"] > 0:
+        w.append(
+            f"the van cannot follow the {summary['cycle']} trace for {tr['infeasible_s']:.0f} s "
+            f"(first at t = {tr['first_infeasible_s']:.0f} s; largest power shortfall "
+            f"{tr['max_shortfall_kw']:.1f} kW, i.e. the van would lose {tr['max_shortfall_kmh_per_s']:.1f} km/h "
+            f"per second against the trace; {tr['overspeed_s']:.0f} s above the motor speed limit); energies are "
+            f"those of the capped motor torque")
+    if tr.get("battery_limit_s", 0) > 0:
+        w.append(f"the battery is outside its current/voltage limits for {tr['battery_limit_s']:.0f} s")
+    if abs(summary["audit_residual_pct"]) > 0.01:
+        w.append(f"energy audit residual {summary['audit_residual_pct']:.4f} % exceeds 0.01 %")
+    return w
+
+
+def resolve_strategy(p: VehicleParams, cycle: Cycle, strategy: str | None) -> str:
+    """The gear strategy in force: the argument, else the parameter file's (`auto` resolved)."""
+    return gearlib.parse_strategy(strategy or p.gears.strategy, cycle.name, n_gears=len(p.driveline.gear_ratios))
+
+
+def run_backward(params: VehicleParams, cycle: Cycle, gear_strategy: str | None = None) -> RunResult:
+    """Run the backward model on one cycle.
+
+    Args:
+        params: validated parameters (final ratio included).
+        cycle: the speed trace.
+        gear_strategy: 'auto', 'nedc', 'schedule', 'optimal' or 'fixed:N'; None = the parameter file's.
+
+    Returns:
+        RunResult with one row per cycle interval and the summary.
+    """
+    t0 = _time.perf_counter()
+    c = build_components(params)
+    strategy = resolve_strategy(params, cycle, gear_strategy)
+    iv = cycle_intervals(cycle)
+    fr = np.array([params.driveline.final_drive_ratio])
+    pt = _evaluate(c, iv, strategy, np.ones((1, 1)))
+    summary = _summaries(c, iv, pt, cycle, strategy, fr)[0]
+    series = {k: v for k, v in iv.items()}
+    series["speed_kph"] = iv["speed_mps"] * MPS_TO_KPH
+    for k, arr in pt.items():
+        if isinstance(arr, np.ndarray) and arr.ndim == 2:
+            series[k] = np.ascontiguousarray(arr[0])
+    series["infeasible"] = (series["shortfall_torque_nm"] > SHORTFALL_TOL_NM) | (series["overspeed"] & (iv["speed_mps"] > 0))
+    summary["runtime_s"] = _time.perf_counter() - t0
+    return RunResult(series=series, summary=summary, params=params)
+
+
+def sweep_backward(params: VehicleParams, cycle: Cycle, final_ratios: np.ndarray,
+                   gear_strategy: str | None = None) -> list[dict[str, Any]]:
+    """Backward summaries for many final ratios at once, vectorised across the ratios."""
+    fr = np.asarray(final_ratios, dtype=float).ravel()
+    if fr.size == 0 or not np.all(np.isfinite(fr)) or np.any(fr <= 0):
+        raise TwinInputError("final ratios must be finite numbers > 0")
+    c = build_components(params)
+    strategy = resolve_strategy(params, cycle, gear_strategy)
+    iv = cycle_intervals(cycle)
+    scale = (fr / params.driveline.final_drive_ratio)[:, None]
+    pt = _evaluate(c, iv, strategy, scale)
+    return _summaries(c, iv, pt, cycle, strategy, fr)
