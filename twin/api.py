@@ -2,7 +2,7 @@
 
     >>> import twin
     >>> p = twin.load_vehicle(overrides=["driveline.final_drive_ratio=3.54"])
-    >>> res = twin.run("scenes/dyno.xml", "nedc", p, model="backward")[0]
+    >>> res = twin.run("scenes/dyno.xml", "nedc", p, model="forward")[0]
     >>> res.summary["consumption_wh_per_km"], res.timeseries.head()
 """
 
@@ -17,19 +17,20 @@ from twin.config import VehicleParams, dump_params, load_vehicle
 from twin.cycles import Cycle, load_cycle
 from twin.errors import TwinInputError
 
-MODELS = ("backward",)
+MODELS = ("forward", "backward", "both")
 
 
 def run(scene: str | os.PathLike[str] | None, cycle: Cycle | str, params: VehicleParams | None = None,
-        model: str = "backward", gear_strategy: str | None = None) -> list[RunResult]:
-    """Run one model (or both) on a cycle.
+        model: str = "forward", gear_strategy: str | None = None, progress: bool = False) -> list[RunResult]:
+    """Run the forward model, the backward model, or both, on a cycle.
 
     Args:
-        scene: MJCF scene for the forward model (unused by the backward model).
+        scene: MJCF scene for the forward model (`scenes/dyno.xml` or `scenes/road.xml`).
         cycle: a Cycle or a cycle name / CSV path.
         params: parameters; None = the default parameter file.
-        model: 'backward' (more models as they exist: see `MODELS`).
+        model: 'forward' (MuJoCo), 'backward' (quasi-static) or 'both' (backward first).
         gear_strategy: None = the parameter file's.
+        progress: progress bar for the forward run.
 
     Returns:
         One RunResult per model run.
@@ -38,8 +39,16 @@ def run(scene: str | os.PathLike[str] | None, cycle: Cycle | str, params: Vehicl
     cyc = cycle if isinstance(cycle, Cycle) else load_cycle(cycle)
     if model not in MODELS:
         raise TwinInputError(f"unknown model {model!r} (valid: {', '.join(MODELS)})")
-    del scene
-    return [run_backward(params, cyc, gear_strategy)]
+    out = []
+    if model in ("backward", "both"):
+        out.append(run_backward(params, cyc, gear_strategy))
+    if model in ("forward", "both"):
+        from twin.forward import run_forward
+
+        if scene is None:
+            raise TwinInputError("the forward model needs a scene (e.g. scenes/dyno.xml)")
+        out.append(run_forward(params, cyc, scene, gear_strategy, progress=progress))
+    return out
 
 
 def difference(a: dict[str, Any], b: dict[str, Any]) -> dict[str, Any]:

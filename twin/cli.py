@@ -76,7 +76,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     params = load_params_for(args, args.scene)
     cycle = load_cycle(args.cycle)
     out = prepare_out_dir(args.out) if args.out else None
-    results = api.run(scene, cycle, params, model=args.model, gear_strategy=args.gears)
+    results = api.run(scene, cycle, params, model=args.model, gear_strategy=args.gears, progress=args.progress)
     summaries = [r.summary for r in results]
     if args.json:
         obj = summaries[0] if len(summaries) == 1 else {"models": summaries,
@@ -156,11 +156,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", help="simulate a driving cycle and report energy, SOC, losses",
                        description="Simulate the van on a driving cycle.",
-                       epilog="example: twin run scenes/dyno.xml --cycle nedc --fr 4.3 --model backward --out runs/nedc")
+                       epilog="examples: twin run scenes/dyno.xml --cycle nedc --fr 4.3\n"
+                              "          twin run scenes/dyno.xml --cycle wltc3b --fr 3.54 --model both --out runs/w3",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("scene", help="MJCF scene (scenes/dyno.xml or scenes/road.xml)")
     p.add_argument("--cycle", required=True, help="nedc, wltc1, wltc2, wltc3a, wltc3b (= wltc3) or a CSV path")
-    p.add_argument("--model", choices=["backward"], default="backward",
-                   help="backward: quasi-static, vectorised (default)")
+    p.add_argument("--model", choices=["forward", "backward", "both"], default="forward",
+                   help="forward: MuJoCo with a PI driver (default); backward: quasi-static, vectorised; "
+                        "both: side by side with their differences")
+    p.add_argument("--progress", action="store_true", help="progress bar for the forward run (stderr)")
     p.add_argument("--gears", metavar="STRATEGY", default=None,
                    help="gear strategy: auto, nedc, schedule, optimal or fixed:N (default: the parameter file's)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")

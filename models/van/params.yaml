@@ -68,7 +68,7 @@ gears:
   strategy: auto                  # auto (nedc on NEDC, schedule elsewhere) | nedc | schedule | optimal | fixed:N
   upshift_kph: [15.0, 35.0, 50.0, 70.0]     # schedule: the NEDC shift points
   downshift_kph: [10.0, 25.0, 40.0, 60.0]   # schedule: hysteresis below them
-  shift_time_s: 1.0               # forward model: torque interruption per shift
+  shift_time_s: 0.5               # forward model: torque interruption per shift
   min_dwell_s: 2.0                # forward model: shortest time between shifts
 
 driver:                           # forward model PI driver (controllers/pi_driver.py)
@@ -79,8 +79,8 @@ driver:                           # forward model PI driver (controllers/pi_driv
   integrator_limit_n: 3000.0
 
 simulation:                       # forward model
-  timestep_s: 0.002
-  control_dt_s: 0.01
+  timestep_s: 0.005
+  control_dt_s: 0.05
 
 stated:                           # T1 / Sec. 6 figures kept only to check the data for conflicts
   max_torque_nm: 691.51           # T1 "maximum torque" (which shaft is not said)

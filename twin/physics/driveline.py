@@ -48,12 +48,20 @@ def wheel_torque_from_input_nm(input_torque_nm: ArrayLike, ratio: ArrayLike, eta
     return np.where(t >= 0.0, t * i * eta, t * i / eta)
 
 
-def driveline_loss_w(input_torque_nm: ArrayLike, motor_speed: ArrayLike, ratio: ArrayLike, eta: float) -> np.ndarray:
-    """Power lost in gearbox and final drive, P = T_gb omega_m - T_w omega_w >= 0 [W].
+def loss_torque_nm(input_torque_nm, eta: float):  # noqa: ANN001, ANN201 - float or array in, same out
+    """Loss torque at the gearbox input that turns an ideal (lossless) coupling into one of efficiency eta.
 
-    Equals T_gb omega_m (1 - eta) when driving and |T_gb omega_m| (1/eta - 1) when regenerating.
+    With X = T_gb the torque the motor side sends into the gearbox: L = (1 - eta) X when driving
+    (X >= 0; the wheel receives eta X i) and L = (1/eta - 1)|X| when regenerating (X < 0; the input
+    receives X/eta ... i.e. |X| arrives reduced by eta). L >= 0 always opposes the rotation.
     """
-    t = np.asarray(input_torque_nm, dtype=float)
-    w = np.asarray(motor_speed, dtype=float)
-    del ratio  # the loss does not depend on the ratio once the input power is known
-    return np.where(t >= 0.0, t * w * (1.0 - eta), -t * w * (1.0 / eta - 1.0))
+    if type(input_torque_nm) is float:
+        x = input_torque_nm
+        return (1.0 - eta) * x if x >= 0.0 else (1.0 / eta - 1.0) * -x
+    x = np.asarray(input_torque_nm, dtype=float)
+    return np.where(x >= 0.0, (1.0 - eta) * x, (1.0 / eta - 1.0) * -x)
+
+
+def driveline_loss_w(input_torque_nm: ArrayLike, motor_speed: ArrayLike, eta: float) -> np.ndarray:
+    """Power lost in gearbox and final drive, P = L(T_gb) omega_m = T_gb omega_m - T_w omega_w >= 0 [W]."""
+    return loss_torque_nm(np.asarray(input_torque_nm, dtype=float), eta) * np.asarray(motor_speed, dtype=float)

@@ -112,6 +112,13 @@ def torque_limit_nm(
         if not (math.isfinite(value) and value > 0.0):
             raise ValueError(f"torque_limit_nm: {name} must be positive and finite, got {value!r}")
 
+    if type(speed_rad_s) is float:  # scalar fast path for the time-stepping model: same equation
+        w = abs(speed_rad_s)
+        if w <= max_speed_rad_s:
+            return peak_torque_nm if w * peak_torque_nm <= peak_power_w else peak_power_w / w
+        at_max = min(peak_torque_nm, peak_power_w / max_speed_rad_s)
+        return at_max * min(1.0, max(0.0, 1.0 - (w - max_speed_rad_s) / taper_rad_s))
+
     w = np.abs(np.asarray(speed_rad_s, dtype=float))
     # P/w with w = 0 -> +inf, so that the torque limit governs at standstill.
     with np.errstate(divide="ignore"):
@@ -410,6 +417,22 @@ def _bracket(grid: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return i, u
 
 
+def _scalar_bracket(grid: list[float], x: float) -> int:
+    """Cell index i (0..n-2) with grid[i] <= x < grid[i+1], clamped; bisection on a Python list."""
+    lo, hi = 0, len(grid) - 2
+    if x <= grid[0]:
+        return 0
+    if x >= grid[-1]:
+        return hi
+    while lo < hi:
+        mid = (lo + hi + 1) // 2
+        if grid[mid] <= x:
+            lo = mid
+        else:
+            hi = mid - 1
+    return lo
+
+
 @dataclass(frozen=True, eq=False)
 class MotorMap:
     """Rectangular loss map of the drive: loss [W] on a speed x torque grid, both quadrants.
@@ -622,6 +645,41 @@ class MotorMap:
             (1.0 - v) * grid[i + 1, j] + v * grid[i + 1, j + 1]
         )
         return out if out.ndim else float(out)
+
+    def loss_scalar_w(self, speed_rad_s: float, torque_nm: float) -> float:
+        """`loss_w` for one point with plain floats (the time-stepping model calls it per step).
+
+        The same bilinear interpolation and clamping as :meth:`loss_w`, without numpy overhead.
+        """
+        s, t = self._scalar_grid
+        w = speed_rad_s
+        tq = torque_nm
+        if w < 0.0:
+            w, tq = -w, -tq
+        i = _scalar_bracket(s, w)
+        j = _scalar_bracket(t, tq)
+        wc = min(max(w, s[0]), s[-1])
+        tc = min(max(tq, t[0]), t[-1])
+        u = (wc - s[i]) / (s[i + 1] - s[i])
+        v = (tc - t[j]) / (t[j + 1] - t[j])
+        g = self._scalar_rows
+        return (1.0 - u) * ((1.0 - v) * g[i][j] + v * g[i][j + 1]) + u * ((1.0 - v) * g[i + 1][j] + v * g[i + 1][j + 1])
+
+    @property
+    def _scalar_grid(self) -> tuple[list[float], list[float]]:
+        cached = self.__dict__.get("_sg")
+        if cached is None:
+            cached = (self.speed_rad_s.tolist(), self.torque_nm.tolist())
+            object.__setattr__(self, "_sg", cached)
+        return cached
+
+    @property
+    def _scalar_rows(self) -> list[list[float]]:
+        cached = self.__dict__.get("_sr")
+        if cached is None:
+            cached = self.loss_grid_w.tolist()
+            object.__setattr__(self, "_sr", cached)
+        return cached
 
     def electrical_power_w(
         self, speed_rad_s: np.ndarray | float, torque_nm: np.ndarray | float

@@ -1,0 +1,144 @@
+"""Forward (MuJoCo) model: ratios, energy audit, coast-down, agreement with the backward model,
+time-step convergence, determinism, infeasible traces."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.conftest import write_cycle_csv
+from twin.backward import run_backward
+from twin.components import build_components
+from twin.config import apply_overrides
+from twin.cycles import Cycle, load_cycle
+from twin.forward import coastdown, run_forward
+
+ROOT = Path(__file__).resolve().parents[2]
+DYNO = ROOT / "scenes" / "dyno.xml"
+ROAD = ROOT / "scenes" / "road.xml"
+
+
+def _ece() -> Cycle:
+    """The urban part of NEDC (four ECE-15), which the van can follow; named nedc for its gears."""
+    n = load_cycle("nedc")
+    k = n.time_s <= 780.0
+    return Cycle("nedc", n.time_s[k], n.speed_mps[k])
+
+
+@pytest.fixture(scope="module")
+def ece_runs(van_params):
+    cyc = _ece()
+    return {"forward": run_forward(van_params, cyc, DYNO), "backward": run_backward(van_params, cyc), "cycle": cyc}
+
+
+def test_ratios_held_and_wheels_equal(van_params, ece_runs):
+    """Motor speed = overall ratio x wheel speed to 1e-4 (outside the control step of a shift);
+    left = right wheel speed on the dyno."""
+    s = ece_runs["forward"].series
+    c = build_components(van_params)
+    g = s["gear"]
+    ww = 0.5 * (s["wheel_speed_left_rad_s"] + s["wheel_speed_right_rad_s"])
+    ratio = np.concatenate([[0.0], c.ratios])[g]
+    ok = (g > 0) & (np.roll(g, 1) == g) & (ww > 1.0)
+    assert ok.sum() > 1000
+    err = np.abs(s["motor_speed_end_rad_s"][ok] / (ratio[ok] * ww[ok]) - 1.0)
+    assert err.max() < 1e-4
+    np.testing.assert_allclose(s["wheel_speed_left_rad_s"], s["wheel_speed_right_rad_s"], rtol=0, atol=1e-9)
+
+
+def test_energy_audit(ece_runs):
+    """Battery = road load + driveline + motor + battery + brake losses + dKE - synchroniser, 0.1 %."""
+    s = ece_runs["forward"].summary
+    rhs = (s["energy_road_load_wh"] + sum(s["losses_wh"].values()) + s["kinetic_energy_change_wh"]
+           - s["synchroniser_energy_wh"])
+    assert s["energy_battery_net_wh"] == pytest.approx(rhs, rel=1e-3)
+    assert abs(s["audit_residual_pct"]) < 0.1
+
+
+def test_forward_matches_backward_on_a_followable_cycle(ece_runs):
+    """Battery energy within 1 % of the backward model where the van can follow the trace."""
+    f, b = ece_runs["forward"].summary, ece_runs["backward"].summary
+    assert b["trace"]["infeasible_s"] == 0 and f["trace"]["infeasible_s"] == 0
+    assert f["energy_battery_net_wh"] == pytest.approx(b["energy_battery_net_wh"], rel=0.01)
+    assert f["distance_km"] == pytest.approx(b["distance_km"], rel=0.005)
+    assert f["drive_quality"]["pass"]
+
+
+@pytest.mark.parametrize("scene", [DYNO, ROAD], ids=["dyno", "road"])
+def test_coastdown_matches_analytic(van_params, scene):
+    """From 100 km/h in neutral, time to 20 km/h vs m_eq dv/dt = -(F0 + F2 v^2): within 0.5 %."""
+    r = coastdown(van_params, scene, 100.0, 20.0)
+    rl = build_components(van_params).road
+    f0, f2, m = rl.f0_n, rl.f2_n_per_mps2, r["m_eq_neutral_kg"]
+    assert rl.f1_n_per_mps == 0.0
+    k = math.sqrt(f2 / f0)
+    t_analytic = m / math.sqrt(f0 * f2) * (math.atan(100 / 3.6 * k) - math.atan(20 / 3.6 * k))
+    assert r["time_to_v1_s"] == pytest.approx(t_analytic, rel=0.005)
+
+
+def test_dyno_and_road_give_the_same_energy(van_params):
+    """The same van on the rollers and on the road: battery energy within 0.5 % (first two ECE)."""
+    n = load_cycle("nedc")
+    k = n.time_s <= 390.0
+    cyc = Cycle("nedc", n.time_s[k], n.speed_mps[k])
+    a = run_forward(van_params, cyc, DYNO, record_trajectory=False).summary
+    b = run_forward(van_params, cyc, ROAD, record_trajectory=False).summary
+    assert b["energy_battery_net_wh"] == pytest.approx(a["energy_battery_net_wh"], rel=0.005)
+
+
+def test_road_grade_costs_energy(van_params, tmp_path):
+    """A 2 % climb at constant 30 km/h for 60 s needs m g sin(psi) v more power than level (5 %)."""
+    t = np.arange(0, 91, 1.0)
+    v = np.clip(t * 3.0, 0, 30.0)
+    flat = load_cycle(write_cycle_csv(tmp_path / "flat.csv", t, v))
+    hill = flat.with_grade(np.where(t >= 20, 0.02, 0.0))
+    a = run_forward(van_params, flat, ROAD, "fixed:2", record_trajectory=False).summary
+    b = run_forward(van_params, hill, ROAD, "fixed:2", record_trajectory=False).summary
+    climb_wh = 1370 * 9.81 * math.sin(math.atan(0.02)) * (30 / 3.6) * 70 / 3600
+    assert b["energy_road_load_wh"] - a["energy_road_load_wh"] == pytest.approx(climb_wh, rel=0.05)
+
+
+def test_deterministic(van_params):
+    """Same inputs, identical numbers."""
+    cyc = Cycle("x", np.array([0.0, 5, 15, 25, 30]), np.array([0.0, 0, 8, 8, 0]))
+    a = run_forward(van_params, cyc, DYNO, "schedule").series
+    b = run_forward(van_params, cyc, DYNO, "schedule").series
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k])
+
+
+def test_infeasible_cycle_completes_and_reports(van_params, tmp_path):
+    """A 200 km/h trace: the run completes, says where and by how much the van fell behind."""
+    t = np.arange(0, 121, 1.0)
+    v = np.clip(t * 4.0, 0, 200.0)
+    v[-20:] = np.linspace(v[-21], 0, 20)
+    cyc = load_cycle(write_cycle_csv(tmp_path / "fast.csv", t, v))
+    s = run_forward(van_params, cyc, DYNO, "schedule", record_trajectory=False).summary
+    tr = s["trace"]
+    assert tr["infeasible_s"] > 30
+    assert tr["max_behind_kmh"] > 50
+    assert tr["behind_events"] and tr["behind_events"][0]["start_s"] < 40
+    assert any("cannot follow" in w for w in s["warnings"])
+    assert abs(s["audit_residual_pct"]) < 0.1
+
+
+@pytest.mark.slow
+def test_time_step_convergence(van_params):
+    """Battery energy at the chosen physics step vs half and quarter of it: within 0.2 %."""
+    cyc = _ece()
+    dt = van_params.simulation.timestep_s
+    e = [run_forward(van_params, cyc, DYNO, timestep_s=dt / k, record_trajectory=False).summary["energy_battery_net_wh"]
+         for k in (1, 2, 4)]
+    assert e[0] == pytest.approx(e[2], rel=2e-3)
+    assert e[1] == pytest.approx(e[2], rel=2e-3)
+
+
+def test_negative_or_nan_gain_rejected(van_params):
+    from twin.errors import TwinInputError
+
+    for bad in ("driver.kp_n_per_mps=-1", "driver.ki_n_per_m=.nan"):
+        with pytest.raises(TwinInputError, match="driver"):
+            apply_overrides(van_params, [bad])

@@ -1,0 +1,581 @@
+"""The forward model: the van on the dyno (or the road) in MuJoCo, driven along the trace by a PI driver.
+
+Each control step (default 20 Hz, `simulation.control_dt_s`):
+
+1. read the state through `DynoSim` (roller speed, motor speed, engaged gear);
+2. gear logic: the strategy's gear (`twin.gears`); a change disengages the gearbox for
+   `gears.shift_time_s` (no torque: the driver cannot push), then engages the new gear with an ideal
+   synchroniser (the rotor's kinetic-energy change is booked in the audit);
+3. the PI driver (`controllers.PIDriver`) turns the speed error at the look-ahead reference, plus a
+   feed-forward from the road-load model and the reference acceleration, into a pedal in [-1, 1];
+4. pedal -> torques with the same physics functions as the backward model: accelerator = fraction of
+   the motor envelope at the present speed; brake = regeneration first (share and fade of
+   `twin.physics.braking`, motor generating envelope, battery charge acceptance), friction for the rest;
+   driveline losses as a loss torque on the gearbox output (`twin.physics.driveline`);
+5. dyno absorber: road load F0 + F1 v + F2 v^2 (+ grade) on the rollers; the rollers' armature is the
+   inertia simulation (`twin.sim.build_model`);
+6. `mj_step` over the physics sub-steps (`simulation.timestep_s`);
+7. work of every applied torque over the step (torque x angle increment, exact for a zero-order hold),
+   motor losses from the loss map at the mean speed, the battery integrated with the same functions as
+   the backward model (`twin.physics.battery.battery_step`).
+
+Energy audit on every run: battery (cells) = road load (absorber) + driveline + motor + battery +
+friction-brake losses + change of kinetic energy - synchroniser energy; the residual is reported.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from controllers import PIDriver, PIDriverGains
+from twin import gears as gearlib
+from twin.backward import RunResult, resolve_strategy
+from twin.components import build_components
+from twin.config import VehicleParams
+from twin.cycles import Cycle
+from twin.errors import TwinInputError
+from twin.metrics import gtr15_drive_quality, j2951_metrics, trace_tolerance
+from twin.physics import battery as batt
+from twin.physics import driveline, road_load
+from twin.physics.vehicle import wheel_side_mass_kg
+from twin.units import J_TO_WH, MPS_TO_KPH
+
+STANDSTILL_MPS = 0.05  # below this the absorber's constant term and the brakes are smoothed to zero
+BRAKE_DECEL_MAX_MPS2 = 9.81  # friction brakes can decelerate the van at up to 1 g
+
+
+def _reference(cycle: Cycle, t: np.ndarray) -> np.ndarray:
+    return np.interp(t, cycle.time_s, cycle.speed_mps, left=cycle.speed_mps[0], right=cycle.speed_mps[-1])
+
+
+def run_forward(params: VehicleParams, cycle: Cycle, scene: str | Path = "scenes/dyno.xml",
+                gear_strategy: str | None = None, *, record_trajectory: bool = True,
+                timestep_s: float | None = None, control_dt_s: float | None = None,
+                progress: bool = False) -> RunResult:
+    """Simulate the van forward in time along a cycle.
+
+    Args:
+        params: validated parameters.
+        cycle: the speed trace to follow.
+        scene: MJCF scene (dyno or road).
+        gear_strategy: as for the backward model; None = the parameter file's.
+        record_trajectory: keep qpos at every control step (for `twin render`).
+        timestep_s, control_dt_s: override the parameter file's steps (convergence studies).
+        progress: show a progress bar on stderr.
+
+    Returns:
+        RunResult with one row per control step and the summary (`model: "forward"`).
+
+    Raises:
+        TwinInputError: a bad scene; SimulationError: MuJoCo reported an instability.
+    """
+    from twin.sim import DynoSim
+
+    overrides = {}
+    if timestep_s is not None:
+        overrides["timestep_s"] = timestep_s
+    if control_dt_s is not None:
+        overrides["control_dt_s"] = control_dt_s
+    if overrides:
+        from dataclasses import replace
+
+        params = params.replace(simulation=replace(params.simulation, **overrides))
+        params.simulation._check("simulation")
+    t_wall = _time.perf_counter()
+    c = build_components(params)
+    p = params
+    strategy = resolve_strategy(p, cycle, gear_strategy)
+    sim = DynoSim.from_scene(scene, p)
+    _speed_up(sim)
+    sim.reset()
+
+    dt_c = p.simulation.control_dt_s
+    nsub = int(round(dt_c / sim.timestep_s))
+    t0_cycle = float(cycle.time_s[0])
+    n = int(math.floor((cycle.duration_s + 1e-9) / dt_c))
+    t_rel = np.arange(n) * dt_c
+    t_abs = t0_cycle + t_rel
+    la = p.driver.lookahead_s
+    v_ref = _reference(cycle, t_abs)
+    v_ahead = _reference(cycle, t_abs + la)
+    a_ref = (_reference(cycle, t_abs + la + 0.5 * dt_c) - _reference(cycle, t_abs + la - 0.5 * dt_c)) / dt_c
+    grade = np.interp(t_abs + la, cycle.time_s, cycle.grade)
+    # feed-forward without the gear-dependent rotor share (added per step)
+    m_ws = wheel_side_mass_kg(p)
+    f_ff0 = (road_load.road_load_force_n(v_ahead, c.road)
+             + road_load.grade_force_n(p.vehicle.mass_kg, p.environment.gravity_mps2, grade)
+             + m_ws * a_ref) if p.driver.feedforward else np.zeros(n)
+    grade_now = np.interp(t_abs, cycle.time_s, cycle.grade)
+    f_grade_now = road_load.grade_force_n(p.vehicle.mass_kg, p.environment.gravity_mps2, grade_now)
+
+    # gear plan
+    shift_time = p.gears.shift_time_s
+    if strategy == "nedc":
+        planned = gearlib.nedc_gear_schedule(np.clip(t_rel + 0.5 * shift_time, 0.0, gearlib.NEDC_DURATION_S))
+    elif strategy.startswith("fixed:"):
+        planned = np.full(n, int(strategy.split(":")[1]))
+    else:
+        planned = None
+    shifter = gearlib.ScheduleShifter(c.schedule) if strategy == "schedule" else None
+    optimal = gearlib.OptimalShifter(dwell_s=p.gears.min_dwell_s) if strategy == "optimal" else None
+
+    gains = PIDriverGains(kp_n_per_mps=p.driver.kp_n_per_mps, ki_n_per_m=p.driver.ki_n_per_m,
+                          lookahead_s=la, feedforward=p.driver.feedforward,
+                          integrator_limit_n=p.driver.integrator_limit_n)
+    driver = PIDriver(gains)
+    driver.reset()
+    bstate = batt.BatteryState.from_soc(p.battery.soc_initial, c.battery)
+    blim = c.battery_limits
+    bpar = c.battery
+
+    # constants for the loop
+    r_w = p.vehicle.wheel_radius_m
+    eta = c.eta
+    j_m = c.inertias.motor_side_kg_m2
+    ratios = [0.0] + [float(x) for x in c.ratios]
+    gb_ratios = [0.0] + [float(x) for x in p.driveline.gear_ratios]
+    road = c.road
+    absorber = road_load.absorber_force_n
+    mot = p.motor
+    m_total_eq = p.vehicle.mass_kg * (p.vehicle.mass_factor_wheels + p.vehicle.mass_factor_motor_coef * ratios[1] ** 2)
+    f_brake_max = BRAKE_DECEL_MAX_MPS2 * p.vehicle.mass_kg
+    share, fade_hi, fade_lo = p.braking.regen_share, p.braking.regen_fade_start_kph / 3.6, p.braking.regen_fade_end_kph / 3.6
+    loss_at = c.motor_map.loss_scalar_w
+    env = __import__("twin.physics.motor", fromlist=["torque_limit_nm"]).torque_limit_nm
+    soc_max_it = (1.0 - blim.soc_max) * bpar.q_ah
+
+    log = {k: np.zeros(n) for k in (
+        "speed_mps", "pedal", "motor_speed_rad_s", "motor_torque_nm", "motor_power_mech_w", "motor_loss_w",
+        "motor_power_elec_w", "driveline_loss_w", "friction_brake_loss_w", "road_load_power_w",
+        "battery_current_a", "battery_voltage_v", "battery_soc", "battery_loss_w", "battery_internal_power_w",
+        "battery_terminal_power_w", "driver_force_n", "regen_refused_w", "wheel_speed_left_rad_s",
+        "wheel_speed_right_rad_s", "motor_speed_end_rad_s")}
+    gear_log = np.zeros(n, dtype=np.int8)
+    shifting_log = np.zeros(n, dtype=bool)
+    full_pedal = np.zeros(n, dtype=bool)
+    traj = np.zeros((n + 1, sim.model.nq), dtype=np.float64) if record_trajectory else None
+    traj_eq = []
+
+    lg_v, lg_ped, lg_wm, lg_tm, lg_pm, lg_lm, lg_pe = (log[k] for k in (
+        "speed_mps", "pedal", "motor_speed_rad_s", "motor_torque_nm", "motor_power_mech_w", "motor_loss_w",
+        "motor_power_elec_w"))
+    lg_dl, lg_fb, lg_rl, lg_bi, lg_bv, lg_bs, lg_bl, lg_bp, lg_bt, lg_fd, lg_rr = (log[k] for k in (
+        "driveline_loss_w", "friction_brake_loss_w", "road_load_power_w", "battery_current_a", "battery_voltage_v",
+        "battery_soc", "battery_loss_w", "battery_internal_power_w", "battery_terminal_power_w", "driver_force_n",
+        "regen_refused_w"))
+    lg_wl, lg_wr, lg_we = log["wheel_speed_left_rad_s"], log["wheel_speed_right_rad_s"], log["motor_speed_end_rad_s"]
+
+    # initial gear
+    target0 = int(planned[0]) if planned is not None else 1
+    e_sync = sim.engage(target0, sync=True)
+    ke0 = sim.kinetic_energy_j()
+    gear = target0
+    shift_until = -1.0
+    next_gear = gear
+    last_shift_t = -1e9
+    wm_prev = sim.motor_speed_rad_s()
+    dwell = p.gears.min_dwell_s
+    sums = dict.fromkeys(("batt", "road", "drv", "mot", "bat", "brk", "refused"), 0.0)
+
+    bar = _progress(n) if progress else None
+    for k in range(n):
+        t = t_rel[k]
+        v = sim.vehicle_speed_mps()
+        wm = sim.motor_speed_rad_s()
+        if traj is not None:
+            traj[k] = sim.data.qpos
+        # ---- gears
+        if shift_until >= 0.0:
+            if t >= shift_until - 1e-9:
+                e_sync += sim.engage(next_gear, sync=True)
+                gear = next_gear
+                shift_until = -1.0
+                last_shift_t = t
+                traj_eq.append((k, gear))
+        else:
+            if planned is not None:
+                want = int(planned[k])
+            elif shifter is not None:
+                want = shifter.update(v)
+            else:
+                want = _optimal_choice(optimal, c, v, v_ahead[k], f_ff0[k], dt_c, sims_gear=gear)
+            if want != gear and (planned is not None or t - last_shift_t >= dwell):
+                if want == 0 or gear == 0 or shift_time <= 0.0:
+                    e_sync += sim.engage(want, sync=True)
+                    gear = want
+                    last_shift_t = t
+                    traj_eq.append((k, gear))
+                else:
+                    sim.disengage()
+                    next_gear = want
+                    shift_until = t + shift_time
+                    traj_eq.append((k, 0))
+        engaged = shift_until < 0.0 and gear > 0
+        i_tot = ratios[gear] if engaged else 0.0
+        # ---- driver
+        t_up = env(wm, mot.peak_torque_nm, mot.peak_power_w, mot.max_speed_rad_s) if engaged else 0.0
+        t_lo = env(wm, mot.regen_peak_torque_nm, mot.regen_peak_power_w, mot.max_speed_rad_s) if engaged and mot.regen_peak_torque_nm > 0 else 0.0
+        f_drive_max = t_up * i_tot * eta / r_w if engaged else 0.0
+        ff = f_ff0[k] + (j_m * i_tot * i_tot / (r_w * r_w)) * a_ref[k]
+        pedal = driver.update(dt_c, t, v, v_ref[k], v_ahead[k], ff, max(f_drive_max, 1e-6), f_brake_max)
+        # ---- pedal -> torques
+        refused_w = 0.0
+        if pedal >= 0.0:
+            t_m = pedal * t_up
+            t_fric = 0.0
+            full_pedal[k] = pedal >= 0.999 or (engaged and wm > mot.max_speed_rad_s)
+        else:
+            t_w_dem = pedal * f_brake_max * r_w
+            if engaged and v > 0.0:
+                fade = min(1.0, max(0.0, (v - fade_lo) / (fade_hi - fade_lo))) if fade_hi > fade_lo else float(v >= fade_lo)
+                t_w_regen = t_w_dem * share * fade
+                t_m = max(t_w_regen * eta / i_tot, -t_lo)
+                # battery charge acceptance: no charging at soc_max, and within the charge limits
+                p_chg_max = _charge_power_limit_w(bstate, bpar, blim, soc_max_it)
+                p_e_est = t_m * wm + loss_at(wm, t_m)
+                if p_e_est < -p_chg_max:
+                    # scale the regenerative torque back so that the electrical power fits
+                    t_m = _regen_torque_for_power(-p_chg_max, wm, t_m, loss_at)
+                t_w_mot = t_m * i_tot / eta
+            else:
+                t_m = 0.0
+                t_w_mot = 0.0
+            t_fric = min(0.0, t_w_dem - t_w_mot)
+            # the friction brakes only stop the van, never drive it backwards
+            t_fric = max(t_fric, -m_total_eq * max(v, 0.0) * r_w / dt_c)
+        # driveline loss torque on the gearbox output (opposes rotation)
+        if engaged and abs(wm) > 1e-6:
+            alpha = (wm - wm_prev) / dt_c
+            loss_m = driveline.loss_torque_nm(t_m - j_m * alpha, eta)
+            tau_loss = -math.copysign(loss_m * gb_ratios[gear], wm)
+        else:
+            tau_loss = 0.0
+        # absorber: road load (+ grade) at the roller surface
+        f_abs = absorber(v, road, STANDSTILL_MPS) + f_grade_now[k]
+        sim.set_motor_torque_nm(t_m)
+        sim.set_driveline_loss_torque_nm(tau_loss)
+        sim.set_wheel_brake_torque_nm(t_fric)
+        sim.set_absorber_force_n(-f_abs)
+        # ---- step
+        th_m0 = sim.motor_angle_rad()
+        th_g0 = sim.gearbox_output_angle_rad()
+        x0 = sim.distance_m()
+        wl0, wr0 = sim.wheel_angle_rad()
+        sim.step(nsub)
+        d_m = sim.motor_angle_rad() - th_m0
+        d_g = sim.gearbox_output_angle_rad() - th_g0
+        d_x = sim.distance_m() - x0
+        wl1, wr1 = sim.wheel_angle_rad()
+        w_mot = t_m * d_m
+        w_loss = -tau_loss * d_g
+        w_brk = -0.5 * t_fric * ((wl1 - wl0) + (wr1 - wr0))
+        w_road = f_abs * d_x
+        wm_avg = d_m / dt_c
+        p_mech = w_mot / dt_c
+        p_loss = loss_at(wm_avg, t_m) if (engaged or t_m != 0.0) else loss_at(0.0, 0.0)
+        p_e = p_mech + p_loss
+        i_a, v_t, e_v, loss_b, flags = batt.battery_step(bstate, p_e, dt_c, bpar, blim)
+        p_acc = v_t * i_a
+        if p_acc > p_e + 1e-9:  # charge refused by the battery: that energy goes to the friction brakes
+            refused_w = p_acc - p_e
+        sums["batt"] += e_v * i_a * dt_c
+        sums["road"] += w_road
+        sums["drv"] += w_loss
+        sums["mot"] += p_loss * dt_c
+        sums["bat"] += loss_b * dt_c
+        sums["brk"] += w_brk
+        sums["refused"] += refused_w * dt_c
+        wm_prev = wm
+        # ---- log
+        lg_v[k] = v
+        lg_ped[k] = pedal
+        lg_wm[k] = wm_avg
+        lg_tm[k] = t_m
+        lg_pm[k] = p_mech
+        lg_lm[k] = p_loss
+        lg_pe[k] = p_e
+        lg_dl[k] = w_loss / dt_c
+        lg_fb[k] = w_brk / dt_c + refused_w
+        lg_rl[k] = w_road / dt_c
+        lg_bi[k] = i_a
+        lg_bv[k] = v_t
+        lg_bs[k] = 1.0 - bstate.it_ah / bpar.q_ah
+        lg_bl[k] = loss_b
+        lg_bp[k] = e_v * i_a
+        lg_bt[k] = p_acc
+        lg_fd[k] = driver.force_desired_n
+        lg_rr[k] = refused_w
+        lg_wl[k], lg_wr[k] = sim.wheel_speed_rad_s()
+        lg_we[k] = sim.motor_speed_rad_s()
+        gear_log[k] = gear if engaged else 0
+        shifting_log[k] = shift_until >= 0.0
+        if bar is not None and k % 200 == 0:
+            bar.update(min(200, n - k))
+    if bar is not None:
+        bar.close()
+    if traj is not None:
+        traj[n] = sim.data.qpos
+    ke1 = sim.kinetic_energy_j()
+    # power through the tyres into the roller (dyno) or the road: road load + the change of kinetic
+    # energy of what the rollers simulate (translating van + front wheels), per control step
+    m_trans = p.vehicle.mass_kg + 2.0 * c.inertias.wheel_each_kg_m2 / (r_w * r_w)
+    v_start = log["speed_mps"]
+    v_end = np.append(v_start[1:], sim.vehicle_speed_mps()) if n else v_start
+    log["wheel_power_w"] = log["road_load_power_w"] + 0.5 * m_trans * (v_end**2 - v_start**2) / dt_c
+
+    series: dict[str, np.ndarray] = {"time_s": t_abs, "speed_ref_mps": v_ref}
+    series.update(log)
+    series["gear"] = gear_log.astype(int)
+    series["shifting"] = shifting_log
+    series["speed_kph"] = series["speed_mps"] * MPS_TO_KPH
+    summary = _summary(p, c, cycle, strategy, series, sums, ke0, ke1, e_sync, full_pedal, dt_c)
+    summary["runtime_s"] = _time.perf_counter() - t_wall
+    summary["timestep_s"] = sim.timestep_s
+    summary["control_dt_s"] = dt_c
+    summary["scene"] = str(scene)
+    extras: dict[str, Any] = {}
+    if traj is not None:
+        extras["trajectory"] = {"time_s": np.concatenate([t_abs, [t_abs[-1] + dt_c]]) if n else t_abs,
+                                "qpos": traj, "gear_events": np.array(traj_eq, dtype=np.int64).reshape(-1, 2)}
+        extras["files"] = {"trajectory.npz": lambda path, tr=extras["trajectory"], s=series: _save_trajectory(path, tr, s)}
+    return RunResult(series=series, summary=summary, params=p, extras=extras)
+
+
+def _speed_up(sim: Any) -> None:
+    """No contacts in the kinematic dyno: switch off collision and islanding (cheaper steps)."""
+    import mujoco
+
+    m = sim.model
+    if m.ngeom and not np.any((m.geom_contype != 0) & (m.geom_conaffinity != 0)):
+        m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_ISLAND)
+
+
+def _progress(n: int):  # noqa: ANN202
+    from tqdm import tqdm
+
+    return tqdm(total=n, unit="step", desc="forward", leave=False)
+
+
+def _charge_power_limit_w(state: batt.BatteryState, p: batt.TremblayParams, lim: batt.BatteryLimits,
+                          it_full: float) -> float:
+    """Largest charging power (terminal, W >= 0) the pack accepts now: 0 at soc_max, else limited by
+    the charge current and the maximum voltage (E from the present state)."""
+    if state.it_ah <= it_full + 1e-9:
+        return 0.0
+    e = batt._ocv_scalar(state.it_ah, min(state.i_filt_a, 0.0) - 1e-9, p)  # noqa: SLF001
+    i_max = min(lim.i_charge_max_a, max(0.0, (lim.v_max_v - e) / p.r_ohm))
+    return (e + p.r_ohm * i_max) * i_max
+
+
+def _regen_torque_for_power(p_target_w: float, w: float, t_start: float, loss_at) -> float:  # noqa: ANN001
+    """The (negative) motor torque between t_start and 0 whose electrical power is p_target_w (<= 0)."""
+    lo, hi = t_start, 0.0
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        if mid * w + loss_at(w, mid) < p_target_w:
+            lo = mid
+        else:
+            hi = mid
+    return hi
+
+
+def _optimal_choice(shifter: gearlib.OptimalShifter, c: Any, v: float, v_ahead: float, f_ff: float,
+                    dt_c: float, sims_gear: int) -> int:
+    """Per-gear battery power for the driver's present demand (backward physics), then the shifter."""
+    from twin.backward import powertrain_point
+
+    if v < 0.5 / 3.6:
+        return 1
+    ratios = c.ratios
+    tw = np.full(ratios.shape, f_ff * c.params.vehicle.wheel_radius_m)
+    pt = powertrain_point(c, np.full(ratios.shape, v), np.zeros(ratios.shape), tw, ratios)
+    feasible = (pt["shortfall_torque_nm"] <= 1e-6) & ~pt["overspeed"]
+    short = np.maximum(pt["shortfall_torque_nm"], 0.0) * v / c.params.vehicle.wheel_radius_m
+    del v_ahead, sims_gear
+    return int(shifter.update(pt["motor_power_elec_w"], feasible, dt_c, shortfall_w_by_gear=short))
+
+
+def _save_trajectory(path: Path, traj: dict[str, np.ndarray], series: dict[str, np.ndarray]) -> None:
+    from twin.io import atomic_write
+
+    keep = {k: series[k] for k in ("time_s", "speed_ref_mps", "speed_mps", "gear", "motor_speed_rad_s",
+                                   "motor_torque_nm", "battery_soc", "battery_internal_power_w")}
+
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, traj_time_s=traj["time_s"], qpos=traj["qpos"].astype(np.float32),
+                                gear_events=traj["gear_events"], **{f"log_{k}": v for k, v in keep.items()})
+
+    atomic_write(path, write)
+
+
+def _summary(p: VehicleParams, c: Any, cycle: Cycle, strategy: str, s: dict[str, np.ndarray], sums: dict[str, float],
+             ke0: float, ke1: float, e_sync: float, full_pedal: np.ndarray, dt_c: float) -> dict[str, Any]:
+    wh = J_TO_WH
+    t = s["time_s"]
+    v = s["speed_mps"]
+    vr = s["speed_ref_mps"]
+    dist_km = float(np.sum(v) * dt_c) / 1000.0
+    e_int = s["battery_internal_power_w"] * dt_c
+    e_dis, e_reg = float(e_int[e_int > 0].sum()) * wh, float(e_int[e_int < 0].sum()) * wh
+    road = sums["road"]
+    d_ke = ke1 - ke0
+    balance = road + sums["drv"] + sums["mot"] + sums["bat"] + sums["brk"] + sums["refused"] + d_ke - e_sync
+    tol = trace_tolerance(t, vr, v)
+    behind = [e for e in tol["events"] if e["side"] == "low"]
+    # seconds the van is below the band while at full power (it cannot follow there)
+    grid_t = t
+    low = v < _band_low(t, vr)
+    cannot = low & full_pedal
+    j = j2951_metrics(t, vr, v, c.road.f0_n, c.road.f1_n_per_mps, c.road.f2_n_per_mps2, p.vehicle.mass_kg)
+    dq = gtr15_drive_quality(j)
+    w_pos = np.maximum(s["wheel_power_w"], 0.0)
+    w_neg = np.minimum(s["wheel_power_w"], 0.0)
+    summary = {
+        "model": "forward",
+        "cycle": cycle.name,
+        "final_ratio": float(p.driveline.final_drive_ratio),
+        "gear_strategy": strategy,
+        "duration_s": float(cycle.duration_s),
+        "distance_km": dist_km,
+        "distance_ref_km": float(cycle.distance_m) / 1000.0,
+        "energy_wheel_positive_wh": float((w_pos * dt_c).sum()) * wh,
+        "energy_wheel_negative_wh": float((w_neg * dt_c).sum()) * wh,
+        "energy_road_load_wh": road * wh,
+        "energy_battery_discharge_wh": e_dis,
+        "energy_battery_regen_wh": e_reg,
+        "energy_battery_net_wh": sums["batt"] * wh,
+        "energy_battery_terminal_net_wh": float((s["battery_terminal_power_w"] * dt_c).sum()) * wh,
+        "consumption_wh_per_km": sums["batt"] * wh / dist_km if dist_km > 0 else float("nan"),
+        "soc_start": float(p.battery.soc_initial),
+        "soc_end": float(s["battery_soc"][-1]) if len(t) else float(p.battery.soc_initial),
+        "losses_wh": {"driveline": sums["drv"] * wh, "motor": sums["mot"] * wh, "battery": sums["bat"] * wh,
+                      "friction_brake": (sums["brk"] + sums["refused"]) * wh},
+        "kinetic_energy_change_wh": d_ke * wh,
+        "synchroniser_energy_wh": e_sync * wh,
+        "audit_residual_pct": 100.0 * (sums["batt"] - balance) / max(e_dis / wh, 1e-12),
+        "trace": {
+            "rmse_kmh": tol["rmse_kmh"],
+            "max_error_kmh": tol["max_error_kmh"],
+            "time_outside_tolerance_s": tol["time_outside_tolerance_s"],
+            "n_events": tol["n_events"],
+            "longest_event_s": tol["longest_event_s"],
+            "valid": tol["valid"],
+            "infeasible_s": float(cannot.sum() * dt_c),
+            "first_infeasible_s": float(t[cannot][0]) if cannot.any() else None,
+            "max_behind_kmh": float(max((e["max_deviation_kmh"] for e in behind), default=0.0)),
+            "behind_events": [{"start_s": e["start_s"], "end_s": e["end_s"],
+                               "max_below_band_kmh": e["max_deviation_kmh"]} for e in behind[:50]],
+            "distance_deficit_m": float(cycle.distance_m - dist_km * 1000.0),
+        },
+        "drive_quality": {**{k: j[k] for k in ("ER_pct", "DR_pct", "EER_pct", "ASCR_pct", "IWR_pct", "RMSSE_kmh")},
+                          "iwr_pass": dq["iwr_pass"], "rmsse_pass": dq["rmsse_pass"], "pass": dq["pass"]},
+        "n_shifts": int(np.count_nonzero(np.diff(s["gear"]) != 0)),
+    }
+    summary["warnings"] = _warnings(summary)
+    del grid_t
+    return summary
+
+
+def _band_low(t: np.ndarray, vr: np.ndarray) -> np.ndarray:
+    """Lower edge of the GTR 15 band (min of the reference within +-1 s, minus 2 km/h) at the times t."""
+    dt = float(t[1] - t[0]) if len(t) > 1 else 1.0
+    w = max(1, int(round(1.0 / dt)))
+    pad = np.concatenate([np.full(w, vr[0]), vr, np.full(w, vr[-1])])
+    lo = np.min(np.lib.stride_tricks.sliding_window_view(pad, 2 * w + 1), axis=-1)
+    return lo - 2.0 / 3.6
+
+
+def _warnings(s: dict[str, Any]) -> list[str]:
+    w = []
+    tr = s["trace"]
+    if tr["infeasible_s"] > 0:
+        w.append(f"the van cannot follow the {s['cycle']} trace for {tr['infeasible_s']:.1f} s at full power (first at "
+                 f"t = {tr['first_infeasible_s']:.0f} s); it fell up to {tr['max_behind_kmh']:.1f} km/h below the "
+                 f"±2 km/h band and drove {tr['distance_deficit_m']:.0f} m less than the trace")
+    if not tr["valid"]:
+        w.append(f"trace outside the GTR 15 tolerance: {tr['n_events']} excursions, longest {tr['longest_event_s']:.1f} s")
+    if not s["drive_quality"]["pass"]:
+        dq = s["drive_quality"]
+        w.append(f"drive quality fails GTR 15: IWR {dq['IWR_pct']:.2f} % (limits -2..+4), RMSSE {dq['RMSSE_kmh']:.2f} km/h")
+    if abs(s["audit_residual_pct"]) > 0.1:
+        w.append(f"energy audit residual {s['audit_residual_pct']:.3f} % exceeds 0.1 %")
+    return w
+
+
+def check_gains(p: VehicleParams) -> None:
+    """Reject driver gains the controller cannot use (negative or NaN); raised before any run."""
+    for key in ("kp_n_per_mps", "ki_n_per_m"):
+        v = getattr(p.driver, key)
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+            raise TwinInputError(f"driver.{key} must be a finite number >= 0, got {v!r}")
+
+
+
+def set_vehicle_speed(sim, params: VehicleParams, speed_mps: float) -> None:  # noqa: ANN001
+    """Put the van (and rollers) at a speed with every coupled joint consistent, gearbox in neutral,
+    rotor at rest (for coast-down tests)."""
+    import mujoco
+
+    from twin import names
+
+    m, d = sim.model, sim.data
+    r_w = params.vehicle.wheel_radius_m
+    w = speed_mps / r_w
+
+    def dof(name: str) -> int:
+        return int(m.joint(name).dofadr[0])
+
+    sim.disengage()
+    d.qvel[:] = 0.0
+    for j in names.DRIVEN_WHEEL_JOINTS:
+        d.qvel[dof(j)] = w
+    d.qvel[dof(names.DIFF_CARRIER)] = w
+    d.qvel[dof(names.GEARBOX_OUTPUT)] = w * params.driveline.final_drive_ratio
+    if sim.kind == "dyno":
+        for j in names.ROLLER_JOINTS:
+            d.qvel[dof(j)] = speed_mps / sim.roller_radius_m
+    else:
+        d.qvel[dof(names.CHASSIS_X)] = speed_mps
+        for j in (names.WHEEL_FL_SPIN, names.WHEEL_FR_SPIN):
+            d.qvel[dof(j)] = w
+    mujoco.mj_forward(m, d)
+
+
+def coastdown(params: VehicleParams, scene: str | Path = "scenes/dyno.xml", v0_kph: float = 100.0,
+              v1_kph: float = 20.0) -> dict[str, Any]:
+    """Coast down with the motor disconnected: the absorber alone decelerates the van.
+
+    Returns the simulated time from v0 to v1 (linear interpolation between control steps), the
+    equivalent mass the coasting van has in neutral, and the speed trace.
+    """
+    from twin.sim import DynoSim
+
+    c = build_components(params)
+    sim = DynoSim.from_scene(scene, params)
+    _speed_up(sim)
+    sim.reset()
+    set_vehicle_speed(sim, params, v0_kph / 3.6)
+    dt_c = params.simulation.control_dt_s
+    nsub = int(round(dt_c / sim.timestep_s))
+    v1 = v1_kph / 3.6
+    t, v = [0.0], [sim.vehicle_speed_mps()]
+    while v[-1] > v1 and t[-1] < 3600.0:
+        sim.set_absorber_force_n(-road_load.absorber_force_n(v[-1], c.road, STANDSTILL_MPS))
+        sim.step(nsub)
+        t.append(t[-1] + dt_c)
+        v.append(sim.vehicle_speed_mps())
+    tt, vv = np.array(t), np.array(v)
+    k = len(tt) - 1
+    t_hit = tt[k - 1] + (vv[k - 1] - v1) / (vv[k - 1] - vv[k]) * dt_c if k >= 1 else 0.0
+    r_w = params.vehicle.wheel_radius_m
+    i_fd = params.driveline.final_drive_ratio
+    m_eq = (params.vehicle.mass_kg * params.vehicle.mass_factor_wheels
+            + (c.inertias.gearbox_output_kg_m2 * i_fd**2 + c.inertias.carrier_kg_m2) / r_w**2)
+    return {"time_to_v1_s": float(t_hit), "m_eq_neutral_kg": float(m_eq), "time_s": tt, "speed_mps": vv}
