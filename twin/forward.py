@@ -182,13 +182,30 @@ def run_forward(params: VehicleParams, cycle: Cycle, scene: str | Path = "scenes
     dwell = p.gears.min_dwell_s
     sums = dict.fromkeys(("batt", "road", "drv", "mot", "bat", "brk", "refused"), 0.0)
 
+    ix = sim.index
+    qpos, qvel = sim.data.qpos, sim.data.qvel
+    q_m, v_m, q_g, q_wl, q_wr, v_wl, v_wr = ix.q_motor, ix.v_motor, ix.q_gbout, ix.q_wheel_l, ix.q_wheel_r, ix.v_wheel_l, ix.v_wheel_r
+    q_x, v_x, x_scale = ix.distance_q, ix.speed_v, ix.distance_scale_m
+    step = sim.step
+    set_tm, set_loss = sim.set_motor_torque_nm, sim.set_driveline_loss_torque_nm
+    set_brake, set_abs = sim.set_wheel_brake_torque_nm, sim.set_absorber_force_n
+    bstep = batt.battery_step
+    loss_torque = driveline.loss_torque_nm
+    loss_idle = loss_at(0.0, 0.0)
+    peak_t, peak_p, w_max = mot.peak_torque_nm, mot.peak_power_w, mot.max_speed_rad_s
+    rpeak_t, rpeak_p = mot.regen_peak_torque_nm, mot.regen_peak_power_w
+    t_rel_l, v_ref_l, v_ahead_l, a_ref_l = t_rel.tolist(), v_ref.tolist(), v_ahead.tolist(), a_ref.tolist()
+    f_ff0_l, f_grade_l = np.asarray(f_ff0, dtype=float).tolist(), f_grade_now.tolist()
+    planned_l = planned.tolist() if planned is not None else None
+    q_it = bpar.q_ah
+
     bar = _progress(n) if progress else None
     for k in range(n):
-        t = t_rel[k]
-        v = sim.vehicle_speed_mps()
-        wm = sim.motor_speed_rad_s()
+        t = t_rel_l[k]
+        v = x_scale * float(qvel[v_x])
+        wm = float(qvel[v_m])
         if traj is not None:
-            traj[k] = sim.data.qpos
+            traj[k] = qpos
         # ---- gears
         if shift_until >= 0.0:
             if t >= shift_until - 1e-9:
@@ -198,13 +215,13 @@ def run_forward(params: VehicleParams, cycle: Cycle, scene: str | Path = "scenes
                 last_shift_t = t
                 traj_eq.append((k, gear))
         else:
-            if planned is not None:
-                want = int(planned[k])
+            if planned_l is not None:
+                want = planned_l[k]
             elif shifter is not None:
                 want = shifter.update(v)
             else:
-                want = _optimal_choice(optimal, c, v, v_ahead[k], f_ff0[k], dt_c, sims_gear=gear)
-            if want != gear and (planned is not None or t - last_shift_t >= dwell):
+                want = _optimal_choice(optimal, c, v, v_ahead_l[k], f_ff0_l[k], dt_c, sims_gear=gear)
+            if want != gear and (planned_l is not None or t - last_shift_t >= dwell):
                 if want == 0 or gear == 0 or shift_time <= 0.0:
                     e_sync += sim.engage(want, sync=True)
                     gear = want
@@ -218,11 +235,11 @@ def run_forward(params: VehicleParams, cycle: Cycle, scene: str | Path = "scenes
         engaged = shift_until < 0.0 and gear > 0
         i_tot = ratios[gear] if engaged else 0.0
         # ---- driver
-        t_up = env(wm, mot.peak_torque_nm, mot.peak_power_w, mot.max_speed_rad_s) if engaged else 0.0
-        t_lo = env(wm, mot.regen_peak_torque_nm, mot.regen_peak_power_w, mot.max_speed_rad_s) if engaged and mot.regen_peak_torque_nm > 0 else 0.0
+        t_up = env(wm, peak_t, peak_p, w_max) if engaged else 0.0
+        t_lo = env(wm, rpeak_t, rpeak_p, w_max) if engaged and rpeak_t > 0 else 0.0
         f_drive_max = t_up * i_tot * eta / r_w if engaged else 0.0
-        ff = f_ff0[k] + (j_m * i_tot * i_tot / (r_w * r_w)) * a_ref[k]
-        pedal = driver.update(dt_c, t, v, v_ref[k], v_ahead[k], ff, max(f_drive_max, 1e-6), f_brake_max)
+        ff = f_ff0_l[k] + (j_m * i_tot * i_tot / (r_w * r_w)) * a_ref_l[k]
+        pedal = driver.update(dt_c, t, v, v_ref_l[k], v_ahead_l[k], ff, max(f_drive_max, 1e-6), f_brake_max)
         # ---- pedal -> torques
         refused_w = 0.0
         if pedal >= 0.0:
@@ -251,35 +268,29 @@ def run_forward(params: VehicleParams, cycle: Cycle, scene: str | Path = "scenes
         # driveline loss torque on the gearbox output (opposes rotation)
         if engaged and abs(wm) > 1e-6:
             alpha = (wm - wm_prev) / dt_c
-            loss_m = driveline.loss_torque_nm(t_m - j_m * alpha, eta)
+            loss_m = loss_torque(t_m - j_m * alpha, eta)
             tau_loss = -math.copysign(loss_m * gb_ratios[gear], wm)
         else:
             tau_loss = 0.0
         # absorber: road load (+ grade) at the roller surface
-        f_abs = absorber(v, road, STANDSTILL_MPS) + f_grade_now[k]
-        sim.set_motor_torque_nm(t_m)
-        sim.set_driveline_loss_torque_nm(tau_loss)
-        sim.set_wheel_brake_torque_nm(t_fric)
-        sim.set_absorber_force_n(-f_abs)
+        f_abs = absorber(v, road, STANDSTILL_MPS) + f_grade_l[k]
+        set_tm(t_m)
+        set_loss(tau_loss)
+        set_brake(t_fric)
+        set_abs(-f_abs)
         # ---- step
-        th_m0 = sim.motor_angle_rad()
-        th_g0 = sim.gearbox_output_angle_rad()
-        x0 = sim.distance_m()
-        wl0, wr0 = sim.wheel_angle_rad()
-        sim.step(nsub)
-        d_m = sim.motor_angle_rad() - th_m0
-        d_g = sim.gearbox_output_angle_rad() - th_g0
-        d_x = sim.distance_m() - x0
-        wl1, wr1 = sim.wheel_angle_rad()
+        th_m0, th_g0, x0, wl0, wr0 = float(qpos[q_m]), float(qpos[q_g]), float(qpos[q_x]), float(qpos[q_wl]), float(qpos[q_wr])
+        step(nsub)
+        d_m = float(qpos[q_m]) - th_m0
         w_mot = t_m * d_m
-        w_loss = -tau_loss * d_g
-        w_brk = -0.5 * t_fric * ((wl1 - wl0) + (wr1 - wr0))
-        w_road = f_abs * d_x
+        w_loss = -tau_loss * (float(qpos[q_g]) - th_g0)
+        w_brk = -0.5 * t_fric * ((float(qpos[q_wl]) - wl0) + (float(qpos[q_wr]) - wr0))
+        w_road = f_abs * x_scale * (float(qpos[q_x]) - x0)
         wm_avg = d_m / dt_c
         p_mech = w_mot / dt_c
-        p_loss = loss_at(wm_avg, t_m) if (engaged or t_m != 0.0) else loss_at(0.0, 0.0)
+        p_loss = loss_at(wm_avg, t_m) if (engaged or t_m != 0.0) else loss_idle
         p_e = p_mech + p_loss
-        i_a, v_t, e_v, loss_b, flags = batt.battery_step(bstate, p_e, dt_c, bpar, blim)
+        i_a, v_t, e_v, loss_b, flags = bstep(bstate, p_e, dt_c, bpar, blim)
         p_acc = v_t * i_a
         if p_acc > p_e + 1e-9:  # charge refused by the battery: that energy goes to the friction brakes
             refused_w = p_acc - p_e
@@ -304,14 +315,15 @@ def run_forward(params: VehicleParams, cycle: Cycle, scene: str | Path = "scenes
         lg_rl[k] = w_road / dt_c
         lg_bi[k] = i_a
         lg_bv[k] = v_t
-        lg_bs[k] = 1.0 - bstate.it_ah / bpar.q_ah
+        lg_bs[k] = 1.0 - bstate.it_ah / q_it
         lg_bl[k] = loss_b
         lg_bp[k] = e_v * i_a
         lg_bt[k] = p_acc
         lg_fd[k] = driver.force_desired_n
         lg_rr[k] = refused_w
-        lg_wl[k], lg_wr[k] = sim.wheel_speed_rad_s()
-        lg_we[k] = sim.motor_speed_rad_s()
+        lg_wl[k] = qvel[v_wl]
+        lg_wr[k] = qvel[v_wr]
+        lg_we[k] = qvel[v_m]
         gear_log[k] = gear if engaged else 0
         shifting_log[k] = shift_until >= 0.0
         if bar is not None and k % 200 == 0:

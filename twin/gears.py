@@ -77,6 +77,7 @@ wrong when a sample jumps over a forced band. With the default thresholds, take
 
 from __future__ import annotations
 
+import bisect
 import math
 import re
 from dataclasses import dataclass
@@ -441,8 +442,15 @@ class ScheduleShifter:
         Returns:
             Gear 1..n.
         """
-        lo, hi = self.schedule.gear_range(np.asarray([speed_mps], dtype=float))
-        self._gear = min(max(self._gear, int(lo[0])), int(hi[0]))
+        v_kph = speed_mps * MPS_TO_KPH
+        if v_kph != v_kph:
+            raise TwinInputError("speed_mps must not be NaN")
+        if v_kph < STANDSTILL_KPH:
+            lo = hi = 1
+        else:  # the same g_min / g_max as ShiftSchedule.gear_range, with bisect on plain floats
+            lo = 1 + bisect.bisect_right(self.schedule.upshift_kph, v_kph)
+            hi = 1 + bisect.bisect_right(self.schedule.downshift_kph, v_kph)
+        self._gear = min(max(self._gear, lo), hi)
         return self._gear
 
 

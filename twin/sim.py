@@ -118,6 +118,27 @@ class SceneInfo:
 
 
 @dataclass(frozen=True, slots=True)
+class StateIndex:
+    """qpos / qvel addresses of the joints a time-stepping loop reads every step (resolved by name).
+
+    For hot loops that read `data.qpos` / `data.qvel` directly instead of calling the accessors.
+    `distance_q` / `speed_v` address the roller (dyno; multiply by `distance_scale_m`) or the chassis
+    slide (road; scale 1).
+    """
+
+    q_motor: int
+    v_motor: int
+    q_gbout: int
+    q_wheel_l: int
+    q_wheel_r: int
+    v_wheel_l: int
+    v_wheel_r: int
+    distance_q: int
+    speed_v: int
+    distance_scale_m: float
+
+
+@dataclass(frozen=True, slots=True)
 class SimState:
     """A copy of everything `DynoSim.set_state` needs to reproduce a moment of a run."""
 
@@ -440,6 +461,7 @@ class DynoSim:
         self._eq_active = d.eq_active
         self._warn = d.warning.number
         self._warn_seen = np.zeros_like(self._warn)
+        self._warn_seen_b = self._warn_seen.tobytes()
         self._mv = np.zeros(m.nv)
         self._gear = self._gear_from_eq_active()
 
@@ -468,6 +490,17 @@ class DynoSim:
         return float(self.model.opt.timestep)
 
     @property
+    def index(self) -> StateIndex:
+        """Named qpos/qvel addresses for hot loops (see `StateIndex`)."""
+        if self._q_roller >= 0:
+            dq, sv, scale = self._q_roller, self._v_roller, self._r_roller
+        else:
+            dq, sv, scale = self._q_x, self._v_x, 1.0
+        return StateIndex(q_motor=self._q_motor, v_motor=self._v_motor, q_gbout=self._q_gbout,
+                          q_wheel_l=self._q_wrl, q_wheel_r=self._q_wrr, v_wheel_l=self._v_wrl,
+                          v_wheel_r=self._v_wrr, distance_q=dq, speed_v=sv, distance_scale_m=scale)
+
+    @property
     def roller_radius_m(self) -> float:
         """Drum radius on the dyno; the wheel radius on the road (see `SceneInfo`)."""
         return self._r_roller
@@ -480,7 +513,7 @@ class DynoSim:
         """
         t0 = self.data.time
         mujoco.mj_step(self.model, self.data, nstep)
-        if self._warn.any():
+        if self._warn.tobytes() != self._warn_seen_b:  # cheaper than .any() in the hot loop
             self._check_warnings(t0, nstep)
 
     def _check_warnings(self, t0: float, nstep: int) -> None:
@@ -488,6 +521,7 @@ class DynoSim:
         if new.size == 0:
             return
         self._warn_seen[:] = self._warn
+        self._warn_seen_b = self._warn_seen.tobytes()
         t = self.data.time
         if t < t0:  # the data were auto-reset by MuJoCo
             t = t0 + nstep * self.model.opt.timestep
@@ -503,6 +537,7 @@ class DynoSim:
         mujoco.mj_resetData(self.model, self.data)
         self.model.eq_data[:] = self._eq_data0
         self._warn_seen[:] = 0
+        self._warn_seen_b = self._warn_seen.tobytes()
         self._strap_row = 0
         self._gear = self._gear_from_eq_active()
 

@@ -55,7 +55,7 @@ def loss_torque_nm(input_torque_nm, eta: float):  # noqa: ANN001, ANN201 - float
     (X >= 0; the wheel receives eta X i) and L = (1/eta - 1)|X| when regenerating (X < 0; the input
     receives X/eta ... i.e. |X| arrives reduced by eta). L >= 0 always opposes the rotation.
     """
-    if type(input_torque_nm) is float:
+    if isinstance(input_torque_nm, float):
         x = input_torque_nm
         return (1.0 - eta) * x if x >= 0.0 else (1.0 / eta - 1.0) * -x
     x = np.asarray(input_torque_nm, dtype=float)

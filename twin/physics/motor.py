@@ -112,7 +112,7 @@ def torque_limit_nm(
         if not (math.isfinite(value) and value > 0.0):
             raise ValueError(f"torque_limit_nm: {name} must be positive and finite, got {value!r}")
 
-    if type(speed_rad_s) is float:  # scalar fast path for the time-stepping model: same equation
+    if isinstance(speed_rad_s, float):  # scalar fast path (np.float64 included) for the time-stepping model: same equation
         w = abs(speed_rad_s)
         if w <= max_speed_rad_s:
             return peak_torque_nm if w * peak_torque_nm <= peak_power_w else peak_power_w / w
