@@ -159,3 +159,53 @@ def test_out_path_is_a_file(capsys, tmp_path):
     code, _, err = run_cli(capsys, "run", SCENE, "--cycle", "nedc", "--model", "backward", "--out", str(f))
     assert code == 2 and "not a folder" in err
     assert f.read_text() == "keep me"
+
+
+def _scene_copy(tmp: Path, edit) -> Path:
+    import shutil
+
+    shutil.copytree(ROOT / "scenes", tmp / "scenes")
+    shutil.copytree(ROOT / "models", tmp / "models")
+    p = tmp / "scenes" / "dyno.xml"
+    p.write_text(edit(p.read_text()))
+    return p
+
+
+FORWARD_BAD = {
+    "scene missing a joint": (lambda t: _scene_copy(t, lambda x: x.replace('name="roller_rl_spin"', 'name="roller_x"')),
+                              "has no joint 'roller_rl_spin'"),
+    "scene does not compile": (lambda t: _scene_copy(t, lambda x: x.replace("</mujoco>", "")), "not valid MJCF"),
+    "scene of another model": (lambda t: (t / "other.xml", (t / "other.xml").write_text(
+        '<mujoco><worldbody><geom type="box" size="1 1 1"/></worldbody></mujoco>'))[0], "neither a dyno scene"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(FORWARD_BAD))
+def test_bad_scene_one_line_exit_2(capsys, tmp_path, case):
+    make, needle = FORWARD_BAD[case]
+    scene = make(tmp_path)
+    out_dir = tmp_path / "out"
+    code, out, err = run_cli(capsys, "run", str(scene), "--cycle", "nedc", "--out", str(out_dir))
+    _assert_clean_failure(code, out, err, needle, out_dir)
+
+
+@pytest.mark.parametrize("bad", ["driver.kp_n_per_mps=-1", "driver.ki_n_per_m=.nan"])
+def test_bad_driver_gain(capsys, tmp_path, bad):
+    out_dir = tmp_path / "out"
+    code, out, err = run_cli(capsys, "run", SCENE, "--cycle", "nedc", "--set", bad, "--out", str(out_dir))
+    _assert_clean_failure(code, out, err, "driver.", out_dir)
+
+
+def test_run_forward_and_both(capsys, tmp_path):
+    """The forward run writes its trajectory; `both` prints both models side by side."""
+    csv = tmp_path / "short.csv"
+    csv.write_text("time_s,speed_kmh\n0,0\n5,0\n15,30\n25,30\n35,0\n40,0\n")
+    out = tmp_path / "fw"
+    code, _, _ = run_cli(capsys, "run", SCENE, "--cycle", str(csv), "--out", str(out), "--json")
+    assert code == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["model"] == "forward" and {"rmse_kmh", "max_error_kmh", "time_outside_tolerance_s"} <= set(s["trace"])
+    assert {"ER_pct", "DR_pct", "EER_pct", "ASCR_pct", "IWR_pct", "RMSSE_kmh", "pass"} <= set(s["drive_quality"])
+    assert (out / "trajectory.npz").is_file()
+    code, out_txt, _ = run_cli(capsys, "run", SCENE, "--cycle", str(csv), "--model", "both")
+    assert code == 0 and "backward" in out_txt and "forward" in out_txt and "difference" in out_txt
