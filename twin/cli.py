@@ -181,6 +181,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("cycles", help="list the built-in driving cycles")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_cycles)
+
+    from twin import cli_studies
+
+    cli_studies.register(sub, _common)
     return parser
 
 

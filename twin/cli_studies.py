@@ -1,0 +1,416 @@
+"""Command line of the studies: `twin sweep | grades | steady | topspeed | range | report`.
+
+`register(subparsers, common)` adds the sub-commands to the `twin` parser (`common(parser)` adds
+--params/--set/--fr; the studies replace --fr by a list of ratios). Handlers are thin: check every
+input and every output path first (so bad input writes nothing), run the study
+(`twin.studies.*`), print a table or one JSON object, write the files. Every expected error is a
+`TwinInputError`: one line on stderr, exit code 2.
+
+`main_studies(argv)` builds a stand-alone parser with these commands only (for tests and scripts).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from twin.errors import SimulationError, TwinInputError
+
+DEFAULT_SWEEP_FR = "3.0:5.0:0.05"
+DEFAULT_PAIR_FR = "4.3,3.54"
+DEFAULT_SPEEDS = "20,40,60,80,90,100,110"
+
+
+# ----------------------------------------------------------------------------------------------- argument types
+
+
+def _int_at_least(lo: int, flag: str) -> Callable[[str], int]:
+    def parse(text: str) -> int:
+        try:
+            n = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{flag} expects a whole number, got {text!r}") from None
+        if n < lo:
+            raise argparse.ArgumentTypeError(f"{flag} must be at least {lo}, got {n}")
+        return n
+    return parse
+
+
+def _float(flag: str, positive: bool = False) -> Callable[[str], float]:
+    def parse(text: str) -> float:
+        try:
+            x = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{flag} expects a number, got {text!r}") from None
+        if x != x or x in (float("inf"), float("-inf")):
+            raise argparse.ArgumentTypeError(f"{flag} expects a finite number, got {text!r}")
+        if positive and not x > 0:
+            raise argparse.ArgumentTypeError(f"{flag} must be > 0, got {text!r}")
+        return x
+    return parse
+
+
+def parse_speeds_kmh(text: str) -> list[float]:
+    """Comma list of speeds in km/h, each > 0.
+
+    Raises:
+        TwinInputError: empty list, a non-number, a speed <= 0.
+    """
+    items = [s.strip() for s in str(text).split(",")]
+    if not any(items) or any(not s for s in items):
+        raise TwinInputError(f"--speeds expects a comma list of speeds in km/h, got {text!r}")
+    out = []
+    for s in items:
+        try:
+            v = float(s)
+        except ValueError:
+            raise TwinInputError(f"--speeds: {s!r} is not a number") from None
+        if not (v > 0.0) or v == float("inf"):
+            raise TwinInputError(f"--speeds: speeds must be > 0 km/h (finite), got {s}")
+        out.append(v)
+    return out
+
+
+def _cycles(text: str) -> list:  # noqa: ANN202 - list[Cycle]
+    from twin.cycles import load_cycle
+
+    names = [s.strip() for s in str(text).split(",")]
+    if not any(names) or any(not n for n in names):
+        raise TwinInputError(f"--cycle expects a cycle name, a CSV path or a comma list of them, got {text!r}")
+    cycles = [load_cycle(n) for n in names]
+    seen = set()
+    for c in cycles:
+        if c.name in seen:
+            raise TwinInputError(f"--cycle: cycle {c.name!r} is given twice")
+        seen.add(c.name)
+    return cycles
+
+
+# ----------------------------------------------------------------------------------------------- shared steps
+
+
+def _params(args: argparse.Namespace):  # noqa: ANN202 - VehicleParams
+    from twin.cli import load_params_for
+
+    return load_params_for(args)
+
+
+def _check_outputs(out: str | None, names: Sequence[str], force: bool) -> Path | None:
+    """Validate an output folder and refuse existing targets unless --force (nothing is written here)."""
+    if not out:
+        return None
+    from twin.io import check_writable_file, prepare_out_dir
+
+    d = prepare_out_dir(out)
+    if d.exists():
+        for n in names:
+            check_writable_file(d / n, force=force)
+    return d
+
+
+def _executor(args: argparse.Namespace, default: str, desc: str):  # noqa: ANN202 - an executor
+    from twin.executor import make_executor
+
+    return make_executor(getattr(args, "dask", None), getattr(args, "workers", None), default=default,
+                         timeout_s=getattr(args, "dask_timeout", 10.0), desc=desc)
+
+
+def _emit(args: argparse.Namespace, result: dict[str, Any], text: str, out_dir: Path | None,
+          writer: Callable[[], Sequence[Path]]) -> int:
+    from twin.io import to_json
+
+    if args.json:
+        print(to_json(result))
+    else:
+        print(text)
+    if out_dir is not None:
+        writer()
+        if not args.json:
+            print(f"results written to {out_dir}/")
+    return 0
+
+
+def _model_and_scene(args: argparse.Namespace) -> None:
+    from twin.studies import check_model
+
+    check_model(args.model)
+
+
+# ----------------------------------------------------------------------------------------------- handlers
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """Consumption against the final ratio per cycle (Fig. 7) and the best ratio per cycle."""
+    from twin.studies import parse_ratios
+    from twin.studies import sweep as study
+
+    params = _params(args)
+    frs = parse_ratios(args.fr_spec if args.fr_spec is not None else DEFAULT_SWEEP_FR)
+    cycles = _cycles(args.cycle)
+    _model_and_scene(args)
+    out = _check_outputs(args.out, study.OUTPUT_FILES, args.force)
+    ex = _executor(args, "local", "sweep") if (args.model != "backward" or args.dask or args.workers) else None
+    try:
+        result = study.run_sweep(params, cycles, frs, model=args.model, gear_strategy=args.gears, scene=args.scene,
+                                 executor=ex)
+    finally:
+        if ex is not None:
+            ex.close()
+    return _emit(args, result, study.format_text(result), out, lambda: study.write_outputs(out, result))
+
+
+def cmd_grades(args: argparse.Namespace) -> int:
+    """The random road-grade study (Sec. 7.1-7.2, Fig. 11-12)."""
+    from twin.studies import grades as study
+    from twin.studies import parse_ratios
+
+    params = _params(args)
+    frs = parse_ratios(args.fr_spec if args.fr_spec is not None else DEFAULT_PAIR_FR)
+    cycles = _cycles(args.cycle)
+    if len(cycles) != 1:
+        raise TwinInputError("--cycle: the grade study takes one cycle")
+    cycle = cycles[0]
+    if args.generator == "paper" and (args.net_climb_m is not None or args.rms_grade_pct is not None
+                                      or args.corr_length_m is not None):
+        raise TwinInputError("--net-climb-m, --rms-grade-pct and --corr-length-m apply to --generator smooth")
+    _model_and_scene(args)
+    out = _check_outputs(args.out, study.OUTPUT_FILES, args.force)
+    ex = _executor(args, "serial" if args.model == "backward" else "local", "grade runs")
+    try:
+        result = study.run_grades(
+            params, cycle, frs, n_profiles=args.profiles, seed=args.seed, generator=args.generator, model=args.model,
+            gear_strategy=args.gears, scene=args.scene, executor=ex,
+            rms_grade=(args.rms_grade_pct if args.rms_grade_pct is not None else 2.0) / 100.0,
+            corr_length_m=args.corr_length_m if args.corr_length_m is not None else 300.0,
+            net_climb=args.net_climb_m, keep_profiles=out is not None)
+    finally:
+        ex.close()
+    public = {k: v for k, v in result.items() if k not in ("profiles_grade", "limit_rad")}
+    return _emit(args, public, study.format_text(result), out, lambda: study.write_outputs(out, result, cycle))
+
+
+def cmd_steady(args: argparse.Namespace) -> int:
+    """Energy in one minute and efficiency at constant speed in every gear (Fig. 13, 15)."""
+    from twin.studies import parse_ratios
+    from twin.studies import steady as study
+
+    params = _params(args)
+    frs = parse_ratios(args.fr_spec if args.fr_spec is not None else DEFAULT_PAIR_FR)
+    speeds = parse_speeds_kmh(args.speeds)
+    _model_and_scene(args)
+    out = _check_outputs(args.out, study.OUTPUT_FILES, args.force)
+    ex = _executor(args, "serial" if args.model == "backward" else "local", "steady runs")
+    try:
+        result = study.run_steady(params, speeds, frs, model=args.model, scene=args.scene, executor=ex)
+    finally:
+        ex.close()
+    return _emit(args, result, study.format_text(result), out, lambda: study.write_outputs(out, result))
+
+
+def cmd_topspeed(args: argparse.Namespace) -> int:
+    """Top speed per gear (Fig. 8) and gradability against speed (eq. 8)."""
+    from twin.studies import parse_ratios
+    from twin.studies import topspeed as study
+
+    params = _params(args)
+    frs = parse_ratios(args.fr_spec if args.fr_spec is not None else DEFAULT_PAIR_FR)
+    out = _check_outputs(args.out, study.OUTPUT_FILES, args.force)
+    result = study.run_topspeed(params, frs)
+    return _emit(args, result, study.format_text(result), out, lambda: study.write_outputs(out, result))
+
+
+def cmd_range(args: argparse.Namespace) -> int:
+    """Range from full charge by repeating a cycle (SAE J1634 single-cycle spirit)."""
+    from twin.studies import parse_ratios
+    from twin.studies import range_test as study
+
+    params = _params(args)
+    frs = parse_ratios(args.fr_spec if args.fr_spec is not None else "4.3")
+    cycles = _cycles(args.cycle)
+    if len(cycles) != 1:
+        raise TwinInputError("--cycle: the range test repeats one cycle")
+    _model_and_scene(args)
+    out = _check_outputs(args.out, study.OUTPUT_FILES, args.force)
+    result = study.run_ranges(params, cycles[0], frs, model=args.model, gear_strategy=args.gears, scene=args.scene,
+                              max_repetitions=args.max_repetitions)
+    return _emit(args, result, study.format_text(result), out, lambda: study.write_outputs(out, result))
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """One self-contained HTML page with the study's figures redone by the twin."""
+    from twin.io import check_writable_file, to_json
+    from twin.studies import report as study
+
+    params = _params(args)
+    if args.fr_spec is not None:
+        raise TwinInputError("twin report compares the study's ratios 4.3 and 3.54; --fr does not apply "
+                             "(use --set for other parameters)")
+    path = check_writable_file(args.out, force=args.force)
+    page, numbers = study.build_report(params, profiles=args.profiles, seed=args.seed, gear_strategy=args.gears)
+    study.write_report(str(path), page)
+    if args.json:
+        print(to_json({"report": str(path), **numbers}))
+    else:
+        for d in numbers["differences"]:
+            print(f"- {d}")
+        print(f"report written to {path}")
+    return 0
+
+
+# ----------------------------------------------------------------------------------------------- parser
+
+
+def _fr_option(p: argparse.ArgumentParser, default_text: str) -> None:
+    p.add_argument("--fr", "--final-ratio", dest="fr_spec", metavar="RATIOS", default=None,
+                   help=f"final ratios: START:STOP:STEP (stop included within step/2) or a comma list "
+                        f"(default {default_text})")
+    p.set_defaults(fr=None)
+
+
+def _outputs(p: argparse.ArgumentParser, files: Sequence[str]) -> None:
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    p.add_argument("--out", metavar="DIR", help=f"write {', '.join(files)} here")
+    p.add_argument("--force", action="store_true", help="overwrite existing output files")
+
+
+def _model_opts(p: argparse.ArgumentParser, gears: bool = True) -> None:
+    from twin.studies import DEFAULT_SCENE, MODELS
+
+    p.add_argument("--model", choices=MODELS, default="backward",
+                   help="backward (quasi-static, default) or forward (MuJoCo)")
+    p.add_argument("--scene", default=DEFAULT_SCENE, help=f"MJCF scene of the forward model (default {DEFAULT_SCENE})")
+    if gears:
+        p.add_argument("--gears", metavar="STRATEGY", default=None,
+                       help="gear strategy: auto, nedc, schedule, optimal or fixed:N (default: the parameter file's)")
+
+
+def _executor_opts(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("scale-out")
+    g.add_argument("--workers", type=_int_at_least(1, "--workers"), metavar="N", default=None,
+                   help="local process pool of N workers (default: the forward model uses every core, the backward "
+                        "model runs in this process)")
+    g.add_argument("--dask", metavar="ADDRESS", default=None, help="run on a Dask scheduler, e.g. tcp://host:8786 "
+                   "(needs pip install '.[dask]')")
+    g.add_argument("--dask-timeout", dest="dask_timeout", type=_float("--dask-timeout", positive=True), default=10.0,
+                   metavar="S", help="give up connecting to the Dask scheduler after S seconds (default 10)")
+
+
+def register(subparsers: Any, common: Callable[[argparse.ArgumentParser], None]) -> None:
+    """Add the study commands to a `twin` sub-parser collection.
+
+    Args:
+        subparsers: the object returned by `parser.add_subparsers(...)`.
+        common: adds --params/--set/--fr to a parser (`twin.cli._common`); the studies' own --fr
+            (a list of ratios) replaces the single-ratio --fr.
+    """
+    from twin.studies import grades, range_test, steady, sweep, topspeed
+
+    def add(name: str, help_text: str, epilog: str) -> argparse.ArgumentParser:
+        p = subparsers.add_parser(name, help=help_text, description=help_text[0].upper() + help_text[1:] + ".",
+                                  epilog=f"example: {epilog}", conflict_handler="resolve")
+        common(p)
+        return p
+
+    p = add("sweep", "consumption against final ratio per cycle (Fig. 7) and the best ratio",
+            "twin sweep --fr 3.0:5.0:0.05 --cycle nedc,wltc2,wltc3b --json")
+    _fr_option(p, DEFAULT_SWEEP_FR)
+    p.add_argument("--cycle", default="nedc,wltc2,wltc3b", help="comma list of cycles (default nedc,wltc2,wltc3b)")
+    _model_opts(p)
+    _executor_opts(p)
+    _outputs(p, sweep.OUTPUT_FILES)
+    p.set_defaults(func=cmd_sweep)
+
+    p = add("grades", "random road grades: energy at two final ratios (Sec. 7.1-7.2, Fig. 12)",
+            "twin grades --profiles 80 --fr 4.3,3.54 --cycle wltc3b --seed 1")
+    _fr_option(p, DEFAULT_PAIR_FR)
+    p.add_argument("--cycle", default="wltc3b", help="the cycle (default wltc3b)")
+    p.add_argument("--profiles", type=_int_at_least(1, "--profiles"), default=80, help="grade profiles (default 80)")
+    p.add_argument("--seed", type=_int_at_least(0, "--seed"), default=1, help="seed of the profile set (default 1)")
+    p.add_argument("--generator", choices=grades.GENERATORS, default="paper",
+                   help="paper: uniform in [0, psi_max of eq. 8] every second; smooth: distance-based random road")
+    p.add_argument("--net-climb-m", dest="net_climb_m", type=_float("--net-climb-m"), default=None, metavar="H",
+                   help="smooth: net height gained over the cycle (default 0)")
+    p.add_argument("--rms-grade-pct", dest="rms_grade_pct", type=_float("--rms-grade-pct", positive=True),
+                   default=None, metavar="PCT", help="smooth: RMS grade about the mean (default 2)")
+    p.add_argument("--corr-length-m", dest="corr_length_m", type=_float("--corr-length-m", positive=True),
+                   default=None, metavar="L", help="smooth: correlation length in distance (default 300)")
+    _model_opts(p)
+    _executor_opts(p)
+    _outputs(p, grades.OUTPUT_FILES)
+    p.set_defaults(func=cmd_grades)
+
+    p = add("steady", "energy in one minute and efficiency at constant speed in every gear (Fig. 13, 15)",
+            "twin steady --speeds 20,40,60,80,90,100,110 --fr 4.3,3.54")
+    _fr_option(p, DEFAULT_PAIR_FR)
+    p.add_argument("--speeds", default=DEFAULT_SPEEDS, metavar="KMH",
+                   help=f"comma list of speeds in km/h (default {DEFAULT_SPEEDS})")
+    _model_opts(p, gears=False)
+    _executor_opts(p)
+    _outputs(p, steady.OUTPUT_FILES)
+    p.set_defaults(func=cmd_steady)
+
+    p = add("topspeed", "top speed per gear, road load and dyno unloaded (Fig. 8), and gradability",
+            "twin topspeed --fr 4.3,3.54")
+    _fr_option(p, DEFAULT_PAIR_FR)
+    _outputs(p, topspeed.OUTPUT_FILES)
+    p.set_defaults(func=cmd_topspeed)
+
+    p = add("range", "range from full charge repeating a cycle (SAE J1634 single-cycle spirit)",
+            "twin range --cycle wltc3b --fr 4.3")
+    _fr_option(p, "4.3")
+    p.add_argument("--cycle", default="wltc3b", help="the cycle to repeat (default wltc3b)")
+    p.add_argument("--max-repetitions", dest="max_repetitions", type=_int_at_least(1, "--max-repetitions"),
+                   default=500, help="stop after this many repetitions at the latest (default 500)")
+    _model_opts(p)
+    _outputs(p, range_test.OUTPUT_FILES)
+    p.set_defaults(func=cmd_range)
+
+    p = add("report", "one HTML page with the study's figures redone by the twin", "twin report --out report.html")
+    _fr_option(p, "4.3 and 3.54")
+    p.add_argument("--out", default="report.html", metavar="FILE", help="the HTML file (default report.html)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing file")
+    p.add_argument("--json", action="store_true", help="print the numbers as one JSON object")
+    p.add_argument("--profiles", type=_int_at_least(1, "--profiles"), default=80,
+                   help="grade profiles for Fig. 12 (default 80)")
+    p.add_argument("--seed", type=_int_at_least(0, "--seed"), default=1, help="seed of the grade profiles")
+    p.add_argument("--gears", metavar="STRATEGY", default=None, help="gear strategy (default: the parameter file's)")
+    p.set_defaults(func=cmd_report)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """A `twin` parser with the study commands only."""
+    from twin import __version__
+    from twin.cli import _common, _Parser
+
+    parser = _Parser(prog="twin", description="GMTA-E1 twin: studies.")
+    parser.add_argument("--version", action="version", version=f"twin {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    register(sub, _common)
+    return parser
+
+
+def main_studies(argv: list[str] | None = None) -> int:
+    """Parse and dispatch like `twin.cli.main` (TwinInputError: one line, exit 2)."""
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if not getattr(args, "func", None):
+            parser.print_help()
+            return 2
+        return int(args.func(args) or 0)
+    except TwinInputError as exc:
+        print(f"twin: error: {exc}", file=sys.stderr)
+        return 2
+    except SimulationError as exc:
+        print(f"twin: simulation failed: {exc}", file=sys.stderr)
+        return 3
+    except KeyboardInterrupt:
+        print("twin: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main_studies())

@@ -1,0 +1,366 @@
+"""`twin report`: one self-contained HTML page that redoes the study's figures with this twin.
+
+Figures 7, 8, 10, 11, 12, 13, 14 (model part), 15 of the study (shared/reference/paper.md), each with
+the twin's numbers beside the numbers the study states, and a plain list of where the twin differs
+and why. Plots are embedded as base64 PNG, so the file stands alone. Everything is computed with the
+backward model from the parameter set given (by default the shipped GMTA-E1 data).
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from twin import __version__
+from twin.backward import run_backward
+from twin.config import VehicleParams
+from twin.cycles import load_cycle
+from twin.studies import grades, range_test, steady, sweep, topspeed
+
+#: The study's figures, quoted (paper.md section in brackets).
+PAPER = {
+    "soc_end_pct": {"nedc": 95.99, "wltc2": 96.36, "wltc3b": 91.0},  # Sec. 5.2, model, ratio 4.3
+    "saving_wh": {"nedc": 10.76, "wltc3b": 72.5},  # Sec. 7.4, test, 3.54 against 4.3
+    "saving_pct": {"nedc": 2.81, "wltc3b": 8.28},  # Sec. 7.4
+    "saving_range_pct": (3.0, 8.0),  # abstract, conclusions
+    "top_speed_kmh": {4.3: 117.0, 3.54: 139.0},  # Sec. 6
+    "model_vs_test_pct": {  # Sec. 7.4: (model - test) / test
+        4.3: {"wltc2": -2.39, "nedc": 6.66},
+        3.54: {"nedc": 8.29, "wltc3b": 11.77},
+    },
+    "efficiency": "above 60 % beyond 80 km/h, at most 30 % below 60 km/h, 75 % maximum at 110 km/h",  # Sec. 7.5
+    "wltc3_distance_km": 27.0,  # Sec. 5.2
+    "wltc3_max_speed_kmh": 127.0,  # Sec. 5.2
+}
+CYCLES = ("nedc", "wltc2", "wltc3b")
+CYCLE_LABEL = {"nedc": "NEDC", "wltc2": "WLTC-2", "wltc3b": "WLTC-3 (3b)"}
+RATIOS = (4.3, 3.54)
+STEADY_SPEEDS_KMH = (20.0, 40.0, 60.0, 80.0, 90.0, 100.0, 110.0)
+FIGURE_IDS = ("fig7", "fig8", "fig10", "fig11", "fig12", "fig13", "fig14", "fig15")
+
+
+def _png_b64(fig: Any) -> str:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    return base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def _img(fig_id: str, fig: Any, alt: str) -> str:
+    return (f'<figure><img id="{fig_id}" alt="{html.escape(alt)}" src="data:image/png;base64,{_png_b64(fig)}">'
+            f"<figcaption>{html.escape(alt)}</figcaption></figure>")
+
+
+def _table(head: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    def cell(x: Any) -> str:
+        if x is None:
+            return "&ndash;"
+        if isinstance(x, float):
+            return f"{x:.2f}"
+        return html.escape(str(x))
+
+    th = "".join(f"<th>{html.escape(h)}</th>" for h in head)
+    trs = "".join("<tr>" + "".join(f"<td>{cell(c)}</td>" for c in r) + "</tr>" for r in rows)
+    return f"<table><thead><tr>{th}</tr></thead><tbody>{trs}</tbody></table>"
+
+
+def cycle_pairs(params: VehicleParams, gear_strategy: str | None = None) -> dict[str, Any]:
+    """Per cycle and ratio: SOC at the end, terminal energy, and the energy over the seconds both ratios follow."""
+    out = {}
+    for name in CYCLES:
+        cyc = load_cycle(name)
+        runs = {fr: run_backward(params.with_final_ratio(fr), cyc, gear_strategy) for fr in RATIOS}
+        both = np.ones(len(cyc) - 1, dtype=bool)
+        for r in runs.values():
+            both &= ~np.asarray(r.series["infeasible"], dtype=bool)
+        dt = runs[RATIOS[0]].series["dt_s"]
+        per = {}
+        for fr, r in runs.items():
+            s = r.summary
+            per[f"{fr:g}"] = {
+                "soc_end_pct": 100.0 * s["soc_end"], "energy_terminal_wh": s["energy_battery_terminal_net_wh"],
+                "energy_cells_wh": s["energy_battery_net_wh"], "consumption_wh_per_km": s["consumption_wh_per_km"],
+                "infeasible_s": s["trace"]["infeasible_s"], "overspeed_s": s["trace"]["overspeed_s"],
+                "energy_both_follow_wh": float((r.series["battery_terminal_power_w"][both] * dt[both]).sum()) / 3600.0,
+            }
+        a, b = per[f"{RATIOS[0]:g}"], per[f"{RATIOS[1]:g}"]
+        out[name] = {"ratios": per, "distance_km": cyc.distance_m / 1000.0, "both_follow_s": float(dt[both].sum()),
+                     "duration_s": cyc.duration_s,
+                     "saving_wh": a["energy_terminal_wh"] - b["energy_terminal_wh"],
+                     "saving_pct": 100.0 * (a["energy_terminal_wh"] - b["energy_terminal_wh"])
+                     / b["energy_terminal_wh"],
+                     "saving_both_follow_wh": a["energy_both_follow_wh"] - b["energy_both_follow_wh"],
+                     "saving_both_follow_pct": 100.0 * (a["energy_both_follow_wh"] - b["energy_both_follow_wh"])
+                     / b["energy_both_follow_wh"]}
+    return out
+
+
+def _pairs_figure(pairs: dict[str, Any], key: str, ylabel: str, title: str, paper: dict[str, float] | None = None):  # noqa: ANN202
+    from twin.plots import label
+    from twin.studies import new_figure
+
+    fig, (ax,) = new_figure(width_in=7.5, height_in=3.8)
+    x = np.arange(len(CYCLES))
+    w = 0.38
+    for k, fr in enumerate(RATIOS):
+        vals = [pairs[c]["ratios"][f"{fr:g}"][key] for c in CYCLES]
+        bars = ax.bar(x + (k - 0.5) * w, vals, w * 0.95, color=f"C{k}", label=f"twin, final ratio {fr:g}")
+        ax.bar_label(bars, fmt="%.1f", fontsize=7)
+    if paper:
+        px = [i for i, c in enumerate(CYCLES) if c in paper]
+        ax.plot(x[px] - 0.5 * w, [paper[CYCLES[i]] for i in px], "k*", ms=10, label="study, Sec. 5.2")
+    ax.set_xticks(x, [CYCLE_LABEL[c] for c in CYCLES])
+    ax.set_ylabel(label(*ylabel.split("|")))
+    ax.set_title(title)
+    ax.grid(alpha=0.3, axis="y")
+    ax.legend(fontsize=8, loc="lower right")
+    if key == "soc_end_pct":
+        lo = min(min(pairs[c]["ratios"][f"{fr:g}"][key] for fr in RATIOS for c in CYCLES),
+                 min(paper.values()) if paper else 100.0)
+        ax.set_ylim(lo - 2.0, 100.5)
+    return fig
+
+
+def _cmp(x: float, y: float, tol: float = 0.005) -> str:
+    """'above', 'below' or 'at' (x against y, relative tolerance)."""
+    if abs(x - y) <= tol * max(abs(y), 1e-12):
+        return "at"
+    return "above" if x > y else "below"
+
+
+def _differences(pairs: dict[str, Any], sw: dict[str, Any], top: dict[str, Any], st: dict[str, Any],
+                 gr: dict[str, Any], params: VehicleParams) -> list[str]:
+    """Plain statements of where the twin differs from the study, with the reason (worded from the numbers)."""
+    out = []
+    peak_kw = params.motor.peak_power_w / 1000.0
+    top_l = {b["fr"]: b for b in top["max"]}
+    t43, t354 = top_l[4.3], top_l[3.54]
+    behind = {c: [pairs[c]["ratios"][f"{fr:g}"]["infeasible_s"] for fr in RATIOS] for c in CYCLES}
+    any_behind = any(v > 0 for vs in behind.values() for v in vs)
+    none_feasible = [c for c in CYCLES if sw["cycles"][c]["optimum_fr"] is None]
+    if none_feasible:
+        out.append(
+            f"The twin's van cannot follow {', '.join(CYCLE_LABEL[c] for c in none_feasible)} completely at any final "
+            f"ratio of the sweep (Fig. 7: no feasible point there, so no optimum). With the study's data (peak motor "
+            f"power {peak_kw:.2f} kW, road load of Table 1) the van tops out at {t43['top_speed_loaded_kmh']:.1f} km/h "
+            f"against the road load, below the NEDC's 120 km/h and the WLTC-3 Extra-High phase (131 km/h); with the "
+            f"4.3 axle the motor also reaches its speed limit at {t43['top_speed_unloaded_kmh']:.1f} km/h in 5th. "
+            f"The WLTCs also ask for accelerations beyond the motor's power (by its power-to-mass ratio the van is a "
+            f"WLTC class 1 vehicle).")
+    if any_behind:
+        out.append("Seconds behind the trace on one cycle: " + "; ".join(
+            f"{CYCLE_LABEL[c]} {behind[c][0]:.0f} s at 4.3, {behind[c][1]:.0f} s at 3.54" for c in CYCLES)
+            + ". Where the van falls behind, the backward model books the energy of the capped motor torque, which "
+              "is less than following the trace would take, so whole-cycle energies of two axles that fall behind "
+              "differently do not compare like for like.")
+    whole = "; ".join(f"{CYCLE_LABEL[c]} {pairs[c]['saving_wh']:+.0f} Wh ({pairs[c]['saving_pct']:+.1f} %)"
+                      for c in CYCLES)
+    contrary = [c for c in CYCLES if pairs[c]["saving_wh"] < 0]
+    out.append(
+        f"Whole cycles, energy of 4.3 minus 3.54 at the terminals: {whole}; the study measured savings of 10.76 Wh "
+        f"(NEDC) to 72.5 Wh (WLTC-3) with 3.54."
+        + (f" The twin has the sign the other way round on {', '.join(CYCLE_LABEL[c] for c in contrary)}: there "
+           f"the 4.3 axle skips more of the fast part of the trace (motor speed limit), and the energy it does not "
+           f"spend there outweighs its lower efficiency." if contrary else ""))
+    out.append(
+        "Like for like, over the seconds that both axles follow: " + "; ".join(
+            f"{CYCLE_LABEL[c]} {pairs[c]['saving_both_follow_wh']:+.1f} Wh "
+            f"({pairs[c]['saving_both_follow_pct']:+.2f} %, "
+            f"over {pairs[c]['both_follow_s']:.0f} of {pairs[c]['duration_s']:.0f} s)" for c in CYCLES)
+        + " saved by 3.54, against the study's +2.81 % (NEDC) to +8.28 % (WLTC-3). The twin's motor loss map is "
+          "chosen (models/van), not measured; how much a shorter axle gains depends on it.")
+    soc = {c: pairs[c]["ratios"]["4.3"]["soc_end_pct"] for c in CYCLES}
+    ps = PAPER["soc_end_pct"]
+    out.append(
+        "State of charge after one cycle from full, 4.3 axle (Fig. 10): " + "; ".join(
+            f"{CYCLE_LABEL[c]} {soc[c]:.2f} % ({_cmp(soc[c], ps[c], 5e-4)} the study's {ps[c]:g} %)" for c in CYCLES)
+        + f". The study has WLTC-2 {_cmp(ps['wltc2'], ps['nedc'], 5e-4)} NEDC; the twin has it "
+          f"{_cmp(soc['wltc2'], soc['nedc'], 5e-4)} (WLTC-2 covers {pairs['wltc2']['distance_km']:.1f} km against "
+          f"the NEDC's "
+          f"{pairs['nedc']['distance_km']:.1f} km).")
+    e_nedc = PAPER["saving_wh"]["nedc"] / (PAPER["saving_pct"]["nedc"] / 100.0)
+    e_w3 = PAPER["saving_wh"]["wltc3b"] / (PAPER["saving_pct"]["wltc3b"] / 100.0)
+    kwh = params.battery.rated_energy_kwh
+    out.append(
+        f"The study's own numbers do not fit together: its savings and percentages (Sec. 7.4) imply measured cycle "
+        f"energies of about {e_nedc:.0f} Wh (NEDC) and {e_w3:.0f} Wh (WLTC-3) with the 3.54 axle (saving / "
+        f"percentage), i.e. about {e_nedc / pairs['nedc']['distance_km']:.0f} and "
+        f"{e_w3 / pairs['wltc3b']['distance_km']:.0f} Wh/km, while its SOC figures (Sec. 5.2) mean "
+        f"{(100 - ps['nedc']) / 100 * kwh * 1000:.0f} Wh and {(100 - ps['wltc3b']) / 100 * kwh * 1000:.0f} Wh of a "
+        f"{kwh:g} kWh pack. The twin uses {pairs['nedc']['ratios']['4.3']['energy_terminal_wh']:.0f} Wh on NEDC "
+        "(4.3). The model-against-test discrepancies of Fig. 14 (-2.39 % to +11.77 %) cannot be redone without the "
+        "measured energies, which the study gives only as a plot.")
+    out.append(
+        f"Top speed (Fig. 8): with the dyno unloaded the twin gives {t43['top_speed_unloaded_kmh']:.1f} km/h at 4.3 "
+        f"(study: 117 km/h; the motor speed limit was chosen to match it) and {t354['top_speed_unloaded_kmh']:.1f} "
+        f"km/h at 3.54 (study: 139 km/h): the twin scales with the ratio (117 x 4.3 / 3.54 = {117 * 4.3 / 3.54:.1f} "
+        f"km/h), the measurement did not quite. Against the road load the twin tops out at "
+        f"{t43['top_speed_loaded_kmh']:.1f} km/h (4.3) and {t354['top_speed_loaded_kmh']:.1f} km/h (3.54), limited "
+        "by power.")
+    eff_ok = [p for p in st["points"] if p["status"] == "ok"]
+    lo = [p["efficiency"] for p in eff_ok if p["speed_kmh"] < 60]
+    hi = [p["efficiency"] for p in eff_ok if p["speed_kmh"] >= 80]
+    e110 = [p["efficiency"] for p in eff_ok if p["speed_kmh"] == 110]
+    if lo and hi:
+        out.append(
+            f"Efficiency at constant speed (Fig. 15): the twin gives {100 * min(lo):.0f}-{100 * max(lo):.0f} % below "
+            f"60 km/h and {100 * min(hi):.0f}-{100 * max(hi):.0f} % from 80 km/h"
+            + (f" ({100 * max(e110):.0f} % at 110 km/h)" if e110 else "")
+            + f"; the study reports {PAPER['efficiency']}."
+            + (" The twin is far more efficient at low speed: its loss map has no large fixed load, while the "
+               "study's meter saw everything the van draws (controller, auxiliaries), which dominates at low power."
+               if min(lo) > 0.30 else ""))
+    sv = gr["savings"][0] if gr["savings"] else None
+    if sv:
+        out.append(
+            f"Road grades (Fig. 11-12): on {gr['profiles']} profiles drawn as in the study the twin gives a mean "
+            f"saving "
+            f"of {sv['saving_wh']['mean']:+.0f} Wh ({sv['saving_pct']['mean']:+.1f} %) for 3.54 against 4.3 (the "
+            f"study: lower energy with 3.54); {gr['per_ratio'][0]['runs_infeasible']} of {gr['profiles']} runs at 4.3 "
+            f"and {gr['per_ratio'][1]['runs_infeasible']} at 3.54 fall behind the trace somewhere, so the remark on "
+            "whole-cycle comparisons applies here too. The study's grades are a fresh random slope every second "
+            f"(mean {gr['profiles_stats']['mean_grade_pct']:.1f} %, net climb about "
+            f"{gr['profiles_stats']['net_climb_m']['mean']:.0f} m over the cycle): `twin grades --generator smooth` "
+            "draws a road that could exist.")
+    return out
+
+
+def build_report(params: VehicleParams, profiles: int = 80, seed: int = 1, gear_strategy: str | None = None,
+                 sweep_ratios: Sequence[float] | None = None) -> tuple[str, dict[str, Any]]:
+    """Run every study and lay out the page.
+
+    Returns:
+        (HTML text, the numbers shown, as a JSON-friendly dict).
+    """
+    frs = list(sweep_ratios) if sweep_ratios is not None else [round(3.0 + 0.05 * k, 12) for k in range(41)]
+    sw = sweep.run_sweep(params, [load_cycle(c) for c in CYCLES], frs, gear_strategy=gear_strategy)
+    top = topspeed.run_topspeed(params, RATIOS)
+    pairs = cycle_pairs(params, gear_strategy)
+    w3 = load_cycle("wltc3b")
+    gr = grades.run_grades(params, w3, RATIOS, profiles, seed, "paper", gear_strategy=gear_strategy,
+                           keep_profiles=True)
+    st = steady.run_steady(params, STEADY_SPEEDS_KMH, RATIOS)
+    rng = range_test.run_ranges(params, w3, RATIOS, gear_strategy=gear_strategy)
+    diffs = _differences(pairs, sw, top, st, gr, params)
+
+    parts: list[str] = []
+    add = parts.append
+    add("<h2>Where the twin differs from the study, and why</h2><ul>"
+        + "".join(f"<li>{html.escape(d)}</li>" for d in diffs) + "</ul>")
+
+    # Fig. 7
+    add("<h2>Fig. 7 &mdash; consumption against the final ratio</h2>")
+    add(_img("fig7", sweep.figure(sw), "Fig. 7: net battery consumption against final ratio; hollow markers: the "
+             "van cannot follow the trace"))
+    add("<p>The study (Sec. 5.2): except for WLTC-2, lower final ratios give lower consumption.</p>")
+    add(_table(["cycle", "optimum (feasible)", "closest ratio", "seconds behind there", "note"],
+               [[CYCLE_LABEL[c], sw["cycles"][c]["optimum_fr"], sw["cycles"][c].get("closest_fr"),
+                 sw["cycles"][c].get("closest_infeasible_s"), sw["cycles"][c]["note"]] for c in CYCLES]))
+
+    # Fig. 8
+    add("<h2>Fig. 8 &mdash; top speed per gear, and gradability</h2>")
+    add(_img("fig8", topspeed.figure(top), "Fig. 8: top speed per gear for final ratios 4.3 and 3.54 (road load and "
+             "dyno unloaded); gradability against speed, eq. 8"))
+    add(_table(["final ratio", "twin, road load [km/h]", "twin, unloaded [km/h]", "study (Sec. 6) [km/h]"],
+               [[b["fr"], b["top_speed_loaded_kmh"], b["top_speed_unloaded_kmh"], b["paper_kmh"]] for b in top["max"]]))
+    add(_table(["final ratio", "gear", "road load [km/h]", "unloaded [km/h]", "max gradability [%]", "limited by"],
+               [[g["fr"], g["gear"], g["top_speed_loaded_kmh"], g["top_speed_unloaded_kmh"], g["max_grade_pct"],
+                 g["limited_by"]] for g in top["gears"]]))
+
+    # Fig. 10
+    add("<h2>Fig. 10 &mdash; state of charge at the end of each cycle</h2>")
+    add(_img("fig10", _pairs_figure(pairs, "soc_end_pct", "SOC at the end|%", "SOC after one cycle from full charge",
+                                     PAPER["soc_end_pct"]), "Fig. 10: SOC at the end of NEDC, WLTC-2 and WLTC-3, "
+             "final ratios 4.3 and 3.54"))
+    add(_table(["cycle", "twin 4.3 [%]", "twin 3.54 [%]", "study (Sec. 5.2) [%]"],
+               [[CYCLE_LABEL[c], pairs[c]["ratios"]["4.3"]["soc_end_pct"], pairs[c]["ratios"]["3.54"]["soc_end_pct"],
+                 PAPER["soc_end_pct"].get(c)] for c in CYCLES]))
+    add("<p>The study: SOC = 95.99 % (NEDC), 96.36 % (WLTC-2) and 91 % (WLTC-3, 27 km, 127 km/h) from a full "
+        "battery; higher with 3.54 on every cycle (Fig. 10).</p>")
+
+    # Fig. 11, 12
+    add("<h2>Fig. 11 and 12 &mdash; random road grades on WLTC-3</h2>")
+    add(_img("fig11", grades.profile_figure(w3, gr["profiles_grade"], gr.get("limit_rad"), "paper"),
+             "Fig. 11: one grade profile drawn as in the study (uniform between 0 and psi_max of eq. 8)"))
+    add(_img("fig12", grades.figure(gr), f"Fig. 12: battery energy over {gr['profiles']} grade profiles, final "
+             "ratios 4.3 and 3.54"))
+    add(_table(["final ratio", "mean [Wh]", "std [Wh]", "min [Wh]", "max [Wh]", "mean [Wh/km]", "runs behind trace"],
+               [[r["fr"], r["energy_battery_net_wh"]["mean"], r["energy_battery_net_wh"]["std"],
+                 r["energy_battery_net_wh"]["min"], r["energy_battery_net_wh"]["max"],
+                 r["consumption_wh_per_km"]["mean"], f"{r['runs_infeasible']}/{gr['profiles']}"]
+                for r in gr["per_ratio"]]))
+    add("<p>The study (Sec. 7.2): 160 runs, 80 per ratio; lower energy with the 3.5 ratio than with 4.3.</p>")
+
+    # Fig. 13, 15
+    add("<h2>Fig. 13 &mdash; energy in one minute at constant speed</h2>")
+    add(_img("fig13", steady.figure(st, ("energy",)), "Fig. 13: battery energy in 60 s at constant speed, every "
+             "gear that holds it"))
+    add("<p>The study (Sec. 7.3): similar at low speeds, lower with 3.5 at high speeds. Gears it drove: "
+        + html.escape("; ".join(f"{k} km/h in {', '.join(map(str, v))}" for k, v in
+                                st["paper_gears_by_speed_kmh"].items())) + ".</p>")
+    add("<h2>Fig. 14 &mdash; energy per cycle (model part)</h2>")
+    add(_img("fig14", _pairs_figure(pairs, "energy_terminal_wh", "Battery energy (terminals)|Wh",
+                                     "Energy per cycle, twin (backward model)"),
+             "Fig. 14 (model part): battery energy per cycle, final ratios 4.3 and 3.54"))
+    add(_table(["cycle", "twin 4.3 [Wh]", "twin 3.54 [Wh]", "saving [Wh]", "saving [%]",
+                "saving, seconds both follow [Wh]", "[%]", "study saving (test)"],
+               [[CYCLE_LABEL[c], pairs[c]["ratios"]["4.3"]["energy_terminal_wh"],
+                 pairs[c]["ratios"]["3.54"]["energy_terminal_wh"], pairs[c]["saving_wh"], pairs[c]["saving_pct"],
+                 pairs[c]["saving_both_follow_wh"], pairs[c]["saving_both_follow_pct"],
+                 (f"{PAPER['saving_wh'][c]} Wh, +{PAPER['saving_pct'][c]} %" if c in PAPER["saving_wh"] else None)]
+                for c in CYCLES]))
+    add("<p>The study (Sec. 7.4): savings from 10.76 Wh (NEDC) to 72.5 Wh (WLTC-3), +2.81 % and +8.28 %; "
+        "model against test with 4.3 between -2.39 % (WLTC-2) and +6.66 % (NEDC), with 3.54 between +8.29 % "
+        "(NEDC) and +11.77 % (WLTC-3); 3 % to 8 % saving overall.</p>")
+    add("<h2>Fig. 15 &mdash; powertrain efficiency at constant speed</h2>")
+    add(_img("fig15", steady.figure(st, ("efficiency",)), "Fig. 15: wheel energy / battery energy at constant speed"))
+    add(f"<p>The study (Sec. 7.5): {html.escape(PAPER['efficiency'])}.</p>")
+    best = [b for b in st["best"] if b["gear"] is not None]
+    add(_table(["final ratio", "speed [km/h]", "best gear", "energy [Wh]", "efficiency [%]", "gears that hold it"],
+               [[b["fr"], b["speed_kmh"], b["gear"], b["energy_battery_wh"], 100 * b["efficiency"],
+                 ", ".join(map(str, b["holding_gears"]))] for b in best]))
+
+    # range
+    add("<h2>Range, SAE J1634 single-cycle spirit (not in the study)</h2>")
+    add(_table(["final ratio", "range [km]", "repetitions", "usable energy [kWh]", "consumption [Wh/km]", "ended by"],
+               [[r["fr"], r["range_km"], r["repetitions_completed"], r["usable_energy_wh"] / 1000.0,
+                 r["consumption_wh_per_km"], r["end_reason"]] for r in rng["results"]]))
+
+    title = f"{params.name}: the study's figures redone with the twin"
+    page = f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>
+<style>
+body {{ font-family: sans-serif; max-width: 1100px; margin: 2em auto; color: #222; line-height: 1.4; }}
+img {{ max-width: 100%; }} figure {{ margin: 1em 0; }} figcaption {{ font-size: 0.9em; color: #555; }}
+table {{ border-collapse: collapse; margin: 0.8em 0; font-size: 0.9em; }}
+th, td {{ border: 1px solid #bbb; padding: 3px 8px; text-align: right; }} th {{ background: #eee; }}
+li {{ margin: 0.4em 0; }}
+</style></head><body>
+<h1>{html.escape(title)}</h1>
+<p>twin {html.escape(__version__)}, backward (quasi-static) model; study: <em>Influence of the Final Ratio on the
+Consumption of an Electric Vehicle under Conditions of Standardized Driving Cycles</em>. Mass
+{params.vehicle.mass_kg:g} kg, peak motor power {params.motor.peak_power_w / 1000:.2f} kW; energies are net battery
+energy (cells) in Fig. 7 and 12, at the pack terminals (what a meter reads) in Fig. 13, 14 and 15.</p>
+{''.join(parts)}
+</body></html>
+"""
+    numbers = {"sweep": {c: {k: v for k, v in sw["cycles"][c].items() if k != "points"} for c in CYCLES},
+               "topspeed": top["max"], "cycles": pairs,
+               "grades": {"per_ratio": gr["per_ratio"], "savings": gr["savings"]},
+               "steady_best": st["best"],
+               "range": [{k: v for k, v in r.items() if k != "repetitions"} for r in rng["results"]],
+               "differences": diffs, "paper": {k: (v if not isinstance(v, dict) else {str(a): b for a, b in v.items()})
+                                                for k, v in PAPER.items()},
+               "figures": list(FIGURE_IDS)}
+    return page, numbers
+
+
+def write_report(path: str, page: str) -> None:
+    """Write the page atomically."""
+    from twin.io import write_text
+
+    write_text(path, page)

@@ -1,0 +1,183 @@
+"""Consumption against the final-drive ratio, per cycle (the study's Fig. 7), and the best ratio.
+
+A point is *feasible* when the van can follow the whole trace at that ratio
+(`summary["trace"]["infeasible_s"] == 0`). The optimum of a cycle is the ratio with the least net
+battery energy per km among the feasible points; when no ratio lets the van follow the cycle there is
+no optimum (None), and the result says so and names the ratios that come closest (fewest seconds the
+van cannot follow; least consumption among those). A point that cannot be followed still carries the
+energy of the capped motor torque, which is *less* than following the trace would take: comparing
+such points by consumption alone would reward the ratio that falls furthest behind.
+
+The backward model is vectorised across the ratios (`twin.backward.sweep_backward`, one call per
+cycle); the forward model runs one task per (cycle, ratio) through an executor.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from twin.backward import sweep_backward
+from twin.config import VehicleParams
+from twin.cycles import Cycle
+from twin.studies import DEFAULT_SCENE, check_model, new_figure, rows_to_csv, run_model
+
+OUTPUT_FILES = ("sweep.csv", "sweep.json", "sweep.png")
+CSV_COLUMNS = ("cycle", "fr", "consumption_wh_per_km", "feasible", "infeasible_s", "energy_battery_net_wh",
+               "soc_end")
+
+
+def point_from_summary(summary: dict[str, Any], fr: float) -> dict[str, Any]:
+    """The sweep's record of one run summary."""
+    inf_s = float(summary.get("trace", {}).get("infeasible_s", 0.0))
+    return {
+        "fr": float(fr),
+        "consumption_wh_per_km": float(summary["consumption_wh_per_km"]),
+        "feasible": inf_s == 0.0,
+        "infeasible_s": inf_s,
+        "energy_battery_net_wh": float(summary["energy_battery_net_wh"]),
+        "soc_end": float(summary["soc_end"]),
+    }
+
+
+def _forward_point(model: str, params: VehicleParams, cycle: Cycle, fr: float, gear_strategy: str | None,
+                   scene: str) -> dict[str, Any]:
+    """One sweep point with a time-stepping model (an executor task: pure function of its arguments)."""
+    res = run_model(model, params.with_final_ratio(fr), cycle, gear_strategy, scene)
+    return point_from_summary(res.summary, fr)
+
+
+def optimum(points: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """The best ratio of a cycle's points.
+
+    Returns:
+        ``optimum_fr``: the least consumption among feasible points (None if none is feasible);
+        ``n_feasible``; ``closest_fr`` / ``closest_infeasible_s``: among the points with the fewest
+        seconds the van cannot follow, the least consumption (reported when nothing is feasible);
+        ``note``: a plain sentence.
+    """
+    feas = [p for p in points if p["feasible"]]
+    out: dict[str, Any] = {"optimum_fr": None, "n_feasible": len(feas)}
+    if feas:
+        best = min(feas, key=lambda p: (p["consumption_wh_per_km"], p["fr"]))
+        out["optimum_fr"] = best["fr"]
+        out["optimum_consumption_wh_per_km"] = best["consumption_wh_per_km"]
+        out["note"] = (f"least consumption among the {len(feas)} ratios where the van follows the trace: "
+                       f"{best['fr']:g} ({best['consumption_wh_per_km']:.1f} Wh/km)")
+        return out
+    least = min(p["infeasible_s"] for p in points)
+    closest = min((p for p in points if p["infeasible_s"] == least),
+                  key=lambda p: (p["consumption_wh_per_km"], p["fr"]))
+    out["closest_fr"] = closest["fr"]
+    out["closest_infeasible_s"] = least
+    out["note"] = (f"the van cannot follow this cycle at any of the {len(points)} ratios (at least {least:.0f} s "
+                   f"behind the trace, at ratio {closest['fr']:g}); no optimum")
+    return out
+
+
+def run_sweep(params: VehicleParams, cycles: Sequence[Cycle], final_ratios: Sequence[float],
+              model: str = "backward", gear_strategy: str | None = None, scene: str = DEFAULT_SCENE,
+              executor: Any = None) -> dict[str, Any]:
+    """Consumption against the final ratio on each cycle.
+
+    Args:
+        params: base parameters (their final ratio is replaced by each of `final_ratios`).
+        cycles: the cycles.
+        final_ratios: the ratios, > 0.
+        model: 'backward' (vectorised across ratios) or 'forward' (one executor task per point).
+        gear_strategy: None = the parameter file's (auto: R83 gears on NEDC, schedule elsewhere).
+        scene: forward model scene.
+        executor: for the forward model; None = a local pool on every core.
+
+    Returns:
+        ``{"model", "gear_strategy", "final_ratios", "cycles": {name: {"optimum_fr", "points": [...],
+        ...optimum details}}}``; points in ratio order as given.
+    """
+    check_model(model)
+    frs = [float(x) for x in final_ratios]
+    per_cycle: dict[str, list[dict[str, Any]]] = {}
+    strategies: dict[str, str] = {}
+    if model == "backward":
+        for cyc in cycles:
+            summaries = sweep_backward(params, cyc, np.asarray(frs), gear_strategy)
+            per_cycle[cyc.name] = [point_from_summary(s, fr) for s, fr in zip(summaries, frs)]
+            strategies[cyc.name] = summaries[0]["gear_strategy"]
+    else:
+        from twin.executor import LocalExecutor
+
+        ex = executor if executor is not None else LocalExecutor(desc="sweep")
+        tasks = [(model, params, cyc, fr, gear_strategy, scene) for cyc in cycles for fr in frs]
+        flat = ex.map(_forward_point, tasks)
+        for k, cyc in enumerate(cycles):
+            per_cycle[cyc.name] = flat[k * len(frs):(k + 1) * len(frs)]
+            strategies[cyc.name] = gear_strategy or params.gears.strategy
+    out_cycles = {}
+    for cyc in cycles:
+        pts = per_cycle[cyc.name]
+        out_cycles[cyc.name] = {**optimum(pts), "gear_strategy": strategies[cyc.name],
+                                "distance_km": cyc.distance_m / 1000.0, "points": pts}
+    return {"model": model, "final_ratios": frs, "cycles": out_cycles}
+
+
+def csv_rows(result: dict[str, Any]) -> list[dict[str, Any]]:
+    """One row per (cycle, ratio)."""
+    return [{"cycle": name, **p} for name, c in result["cycles"].items() for p in c["points"]]
+
+
+def figure(result: dict[str, Any], marks: Sequence[float] = (4.3, 3.54)):  # noqa: ANN201
+    """Fig. 7: consumption against final ratio per cycle; hollow markers where the van cannot follow."""
+    from twin.plots import label
+
+    fig, (ax,) = new_figure(height_in=4.2)
+    for k, (name, c) in enumerate(result["cycles"].items()):
+        color = f"C{k}"
+        fr = np.array([p["fr"] for p in c["points"]])
+        cons = np.array([p["consumption_wh_per_km"] for p in c["points"]])
+        ok = np.array([p["feasible"] for p in c["points"]])
+        ax.plot(fr, cons, color=color, lw=1.0, label=name)
+        ax.plot(fr[ok], cons[ok], "o", color=color, ms=4)
+        ax.plot(fr[~ok], cons[~ok], "o", mfc="none", color=color, ms=4)
+        if c["optimum_fr"] is not None:
+            ax.plot([c["optimum_fr"]], [c["optimum_consumption_wh_per_km"]], "*", color=color, ms=12)
+    for x in marks:
+        ax.axvline(x, color="0.5", lw=0.6, ls="--")
+    ax.plot([], [], "o", color="0.3", ms=4, label="follows the trace")
+    ax.plot([], [], "o", mfc="none", color="0.3", ms=4, label="cannot follow (capped torque)")
+    ax.set_xlabel(label("Final ratio", "-"))
+    ax.set_ylabel(label("Net battery consumption", "Wh/km"))
+    ax.set_title(f"Consumption against final ratio ({result['model']} model)")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    return fig
+
+
+def write_outputs(out_dir: str | Path, result: dict[str, Any]) -> list[Path]:
+    """sweep.csv, sweep.json, sweep.png (each written atomically)."""
+    from twin.io import to_json, write_text
+    from twin.plots import save_figure
+
+    d = Path(out_dir)
+    d.mkdir(parents=True, exist_ok=True)
+    write_text(d / "sweep.csv", rows_to_csv(csv_rows(result), CSV_COLUMNS))
+    write_text(d / "sweep.json", to_json(result) + "\n")
+    save_figure(figure(result), str(d / "sweep.png"))
+    return [d / n for n in OUTPUT_FILES]
+
+
+def format_text(result: dict[str, Any]) -> str:
+    """A short table per cycle (every ratio is in the CSV/JSON)."""
+    lines = []
+    for name, c in result["cycles"].items():
+        pts = c["points"]
+        lines.append(f"{name} ({c['gear_strategy']} gears, {c['distance_km']:.2f} km): {c['note']}")
+        lines.append(f"  {'fr':>6} {'Wh/km':>8} {'net Wh':>8} {'SOC end %':>9} {'behind trace s':>14}")
+        step = max(1, len(pts) // 10)
+        shown = {id(p) for p in pts[::step]} | {id(pts[-1])}
+        for p in pts:
+            if id(p) in shown or p["fr"] in (c.get("optimum_fr"), c.get("closest_fr")):
+                lines.append(f"  {p['fr']:6.3f} {p['consumption_wh_per_km']:8.1f} {p['energy_battery_net_wh']:8.1f} "
+                             f"{100 * p['soc_end']:9.2f} {p['infeasible_s']:14.0f}")
+    return "\n".join(lines)
