@@ -22,6 +22,7 @@ the capped torque; the summary counts those seconds and warns.
 
 from __future__ import annotations
 
+import math
 import time as _time
 from dataclasses import dataclass, field
 from typing import Any
@@ -157,30 +158,43 @@ def _nearest_feasible(selected: np.ndarray, feasible_by_gear: np.ndarray) -> np.
     return np.where(keep, selected, best)
 
 
-def select_gears(c: Components, strategy: str, iv: dict[str, np.ndarray], wheel_torque_nm: np.ndarray,
-                 final_ratio_scale: np.ndarray) -> np.ndarray:
-    """Gear per interval (shape of wheel_torque_nm; 0 = disconnected) for a resolved strategy.
+def _feasible_by_gear(c: Components, v: np.ndarray, a: np.ndarray, t_w: np.ndarray,
+                      ratios: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Whether each gear (leading axis) can deliver the wheel torque at each interval, and the
+    motor-torque shortfall there (lean: envelope check only, no losses)."""
+    p = c.params
+    r = p.vehicle.wheel_radius_m
+    w_m = v / r * ratios
+    t_gb = driveline.input_torque_from_wheel_nm(np.maximum(t_w, 0.0), ratios, c.eta)
+    t_m = c.inertias.motor_side_kg_m2 * a / r * ratios + t_gb
+    t_up = c.drive_torque_limit_nm(w_m)
+    short = np.maximum(t_m - t_up, 0.0)
+    return (short <= SHORTFALL_TOL_NM) & (w_m <= p.motor.max_speed_rad_s), short
 
-    `final_ratio_scale` (k, 1) multiplies the overall ratios (for sweeps over the final ratio).
+
+def select_gears(c: Components, strategy: str, time_s: np.ndarray, dt_s: np.ndarray, v: np.ndarray,
+                 a: np.ndarray, wheel_torque_nm: np.ndarray, final_ratio_scale: np.ndarray) -> np.ndarray:
+    """Gear per interval (shape of wheel_torque_nm, (k, N); 0 = disconnected) for a resolved strategy.
+
+    `v`, `a` are (N,) or (k, N); `final_ratio_scale` (k, 1) multiplies the overall ratios (sweeps).
     """
     n = c.n_gears
     shape = wheel_torque_nm.shape
-    v, a = iv["speed_mps"], iv["accel_mps2"]
     if strategy == "nedc":
-        t_mid = iv["time_s"] + 0.5 * iv["dt_s"]
-        return np.broadcast_to(gearlib.nedc_gear_schedule(t_mid), shape).astype(int)
-    moving = v > 0.0
-    # per-gear evaluation: feasibility, and (for 'optimal') battery-side power
+        return np.broadcast_to(gearlib.nedc_gear_schedule(time_s + 0.5 * dt_s), shape).astype(int)
+    moving = np.broadcast_to(v > 0.0, shape)
+    if strategy.startswith("fixed:"):
+        return np.where(moving, int(strategy.split(":")[1]), 0)
     ratios = c.ratios.reshape((n,) + (1,) * len(shape)) * final_ratio_scale[None]
-    per = powertrain_point(c, v[None], a[None], wheel_torque_nm[None], np.broadcast_to(ratios, (n,) + shape),
-                           with_losses=(strategy == "optimal"))
-    feasible = (per["shortfall_torque_nm"] <= SHORTFALL_TOL_NM) & ~per["overspeed"]
     if strategy == "schedule":
-        base = gearlib.schedule_gears_vectorised(v, c.schedule)
-        sel = np.broadcast_to(base, shape).astype(int)
-    elif strategy.startswith("fixed:"):
-        return np.where(moving, int(strategy.split(":")[1]), 0) * np.ones(shape, dtype=int)
+        feasible, _ = _feasible_by_gear(c, v[None], a[None], wheel_torque_nm[None], ratios)
+        if v.ndim == 1:
+            sel = np.broadcast_to(gearlib.schedule_gears_vectorised(v, c.schedule), shape)
+        else:
+            sel = np.stack([gearlib.schedule_gears_vectorised(row, c.schedule) for row in v])
     elif strategy == "optimal":
+        per = powertrain_point(c, v[None], a[None], wheel_torque_nm[None], np.broadcast_to(ratios, (n,) + shape))
+        feasible = (per["shortfall_torque_nm"] <= SHORTFALL_TOL_NM) & ~per["overspeed"]
         shortfall_w = np.maximum(per["shortfall_torque_nm"], 0.0) * (v / c.params.vehicle.wheel_radius_m)[None]
         flat = (n, -1)
         sel = gearlib.optimal_gears(np.broadcast_to(per["motor_power_elec_w"], (n,) + shape).reshape(flat),
@@ -189,19 +203,130 @@ def select_gears(c: Components, strategy: str, iv: dict[str, np.ndarray], wheel_
         sel = np.asarray(sel, dtype=int).reshape(shape)
     else:  # parse_strategy guarantees one of the above
         raise TwinInputError(f"unknown gear strategy {strategy!r}")
-    sel = _nearest_feasible(sel, feasible)
+    sel = _nearest_feasible(np.asarray(sel, dtype=int), np.broadcast_to(feasible, (n,) + shape))
     return np.where(moving, sel, 1)
 
 
-def _evaluate(c: Components, iv: dict[str, np.ndarray], strategy: str, fr_scale: np.ndarray) -> dict[str, np.ndarray]:
-    """Whole backward pipeline on arrays of shape (k, N): k final ratios x N intervals."""
+def _max_accel_mps2(c: Components, u: float, gears: tuple[int, ...], ratios: tuple[float, ...],
+                    f_grade: float) -> float:
+    """Largest acceleration the van can reach at speed u in any of the allowed gears (scalar)."""
     p = c.params
-    v, a, dt = iv["speed_mps"], iv["accel_mps2"], iv["dt_s"]
-    f_w = wheel_force_demand_n(c, v, a, iv["grade"])
-    t_w = np.broadcast_to(f_w * p.vehicle.wheel_radius_m, (fr_scale.shape[0], v.size))
-    gear = select_gears(c, strategy, iv, t_w, fr_scale)
+    r = p.vehicle.wheel_radius_m
+    m_w = p.vehicle.mass_kg * p.vehicle.mass_factor_wheels
+    j_m = c.inertias.motor_side_kg_m2
+    f_res = road_load.absorber_force_n(u, c.road, 1e-3) + f_grade
+    best = -math.inf
+    for g in gears:
+        if g == 0:
+            acc = -f_res / m_w
+        else:
+            i = ratios[g - 1]
+            t_env = c.drive_torque_limit_nm(float(u / r * i))
+            acc = (t_env * i * c.eta / r - f_res) / (m_w + j_m * i * i / (r * r))
+        best = acc if acc > best else best
+    return best
+
+
+def repair_trace(c: Components, strategy: str, time_s: np.ndarray, speed_mps: np.ndarray,
+                 grade_force_n: np.ndarray, infeasible: np.ndarray, ratio_scale: float) -> np.ndarray:
+    """The speed trace the van actually drives where it cannot follow the reference.
+
+    As a dyno driver does (R83: full accelerator until back on the trace): from the first interval
+    it cannot follow, the van accelerates as hard as its motor allows in the allowed gears (the
+    prescribed one for 'nedc' / 'fixed:N', any for the others; a midpoint estimate of the
+    acceleration over the 1-s interval), and never drives faster than the trace; once back on the
+    trace it follows it again until the next infeasible interval.
+
+    Args:
+        c: component models; strategy: resolved gear strategy.
+        time_s, speed_mps: reference samples (N+1).
+        grade_force_n: grade force per interval (N).
+        infeasible: per interval (N), on the reference.
+        ratio_scale: multiplies the overall ratios (final-ratio sweeps).
+
+    Returns:
+        Achieved speed samples (N+1), equal to the reference wherever the van follows it.
+    """
+    v_ref = speed_mps.tolist()
+    u = list(v_ref)
+    n = len(v_ref) - 1
+    dt = np.diff(time_s).tolist()
+    fg = np.asarray(grade_force_n, dtype=float).tolist()
+    ratios = tuple(float(x) * ratio_scale for x in c.ratios)
+    all_gears = tuple(range(1, c.n_gears + 1))
+    if strategy == "nedc":
+        prescribed = gearlib.nedc_gear_schedule(time_s[:-1] + 0.5 * np.diff(time_s)).tolist()
+    elif strategy.startswith("fixed:"):
+        prescribed = [int(strategy.split(":")[1])] * n
+    else:
+        prescribed = None
+    bad = np.flatnonzero(infeasible).tolist()
+    if not bad:
+        return np.asarray(speed_mps, dtype=float)
+    k = bad[0]
+    nxt = 0
+    while k < n:
+        u0 = u[k]
+        if u0 >= v_ref[k] - 1e-9 and not infeasible[k]:
+            # on the trace again: jump to the next infeasible interval
+            while nxt < len(bad) and bad[nxt] <= k:
+                nxt += 1
+            if nxt == len(bad):
+                break
+            k = bad[nxt]
+            continue
+        gears = all_gears if prescribed is None else (prescribed[k],)
+        a0 = _max_accel_mps2(c, u0, gears, ratios, fg[k])
+        um = max(0.0, u0 + 0.5 * a0 * dt[k])
+        a1 = _max_accel_mps2(c, um, gears, ratios, fg[k])
+        u[k + 1] = min(v_ref[k + 1], max(0.0, u0 + a1 * dt[k]))
+        k += 1
+    return np.asarray(u, dtype=float)
+
+
+def _intervals(time_s: np.ndarray, speed_mps: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """dt (N,), mean speed and acceleration ((..., N)) of speed samples (..., N+1)."""
+    dt = np.diff(time_s)
+    return dt, 0.5 * (speed_mps[..., :-1] + speed_mps[..., 1:]), np.diff(speed_mps, axis=-1) / dt
+
+
+def _evaluate(c: Components, cycle: Cycle, strategy: str, fr_scale: np.ndarray, repair: bool = True
+              ) -> dict[str, np.ndarray]:
+    """Whole backward pipeline on arrays of shape (k, N): k final ratios x N intervals.
+
+    1. the reference trace: demand, gears, and where the van cannot follow it;
+    2. (repair) rows that cannot follow get the trace they actually drive (`repair_trace`);
+    3. the powertrain and the battery on the driven trace.
+    """
+    p = c.params
+    k_rows = fr_scale.shape[0]
+    r = p.vehicle.wheel_radius_m
+    t = np.asarray(cycle.time_s, dtype=float)
+    iv = cycle_intervals(cycle)
+    dt, v_ref, a_ref = iv["dt_s"], iv["speed_mps"], iv["accel_mps2"]
+    time_s = iv["time_s"]
     ratio_of_gear = np.concatenate([[0.0], c.ratios])
-    ratio = ratio_of_gear[gear] * fr_scale
+    f_grade = road_load.grade_force_n(p.vehicle.mass_kg, p.environment.gravity_mps2, iv["grade"])
+
+    f_ref = wheel_force_demand_n(c, v_ref, a_ref, iv["grade"])
+    t_ref = np.broadcast_to(f_ref * r, (k_rows, v_ref.size))
+    gear = select_gears(c, strategy, time_s, dt, v_ref, a_ref, t_ref, fr_scale)
+    ratio = ratio_ref = ratio_of_gear[gear] * fr_scale
+    ref = powertrain_point(c, v_ref, a_ref, t_ref, ratio, with_losses=False)
+    infeasible_ref = (ref["shortfall_torque_nm"] > SHORTFALL_TOL_NM) | (ref["overspeed"] & (v_ref > 0))
+
+    speeds = np.broadcast_to(np.asarray(cycle.speed_mps, dtype=float), (k_rows, t.size))
+    v, a, t_w = np.broadcast_to(v_ref, (k_rows, v_ref.size)), np.broadcast_to(a_ref, (k_rows, v_ref.size)), t_ref
+    if repair and infeasible_ref.any():
+        speeds = np.array(speeds)
+        for row in np.flatnonzero(infeasible_ref.any(axis=1)):
+            speeds[row] = repair_trace(c, strategy, t, speeds[row], f_grade, infeasible_ref[row],
+                                       float(fr_scale[row, 0]))
+        _, v, a = _intervals(t, speeds)
+        t_w = wheel_force_demand_n(c, v, a, iv["grade"]) * r
+        gear = select_gears(c, strategy, time_s, dt, v, a, t_w, fr_scale)
+        ratio = ratio_of_gear[gear] * fr_scale
+
     regen_ok = np.ones_like(t_w)
     b = p.battery
     for _ in range(2):  # second pass only where the battery refused charge (SOC at its maximum)
@@ -211,33 +336,44 @@ def _evaluate(c: Components, iv: dict[str, np.ndarray], strategy: str, fr_scale:
         if not refused.any():
             break
         regen_ok = np.where(refused, 0.0, regen_ok)
+    pt["speed_mps"] = v
+    pt["accel_mps2"] = a
+    pt["speed_samples_mps"] = speeds
     pt["gear"] = gear
     pt["ratio"] = ratio
     pt["wheel_torque_demand_nm"] = t_w
-    pt["wheel_force_demand_n"] = np.broadcast_to(f_w, t_w.shape)
-    pt["wheel_power_demand_w"] = t_w * (v / p.vehicle.wheel_radius_m)
+    pt["wheel_power_demand_w"] = t_ref * (v_ref / r)
+    pt["reference_shortfall_torque_nm"] = ref["shortfall_torque_nm"]
+    pt["reference_overspeed"] = ref["overspeed"] & (v_ref > 0)
+    pt["reference_infeasible"] = infeasible_ref
+    pt["reference_ratio"] = ratio_ref
     pt["regen_allowed"] = regen_ok
-    for k in ("current_a", "voltage_v", "soc", "loss_w", "internal_power_w", "terminal_power_w", "feasible",
-              "over_current", "under_voltage", "over_voltage"):
-        pt["battery_" + k] = bt[k]
-    pt["battery_soc_end"] = bt.get("soc_end")
+    for key in ("current_a", "voltage_v", "soc", "loss_w", "internal_power_w", "terminal_power_w", "feasible",
+                "over_current", "under_voltage", "over_voltage"):
+        pt["battery_" + key] = bt[key]
     return pt
 
 
-def _summaries(c: Components, iv: dict[str, np.ndarray], pt: dict[str, np.ndarray], cycle: Cycle,
-               strategy: str, fr: np.ndarray) -> list[dict[str, Any]]:
+def _summaries(c: Components, cycle: Cycle, pt: dict[str, np.ndarray], strategy: str,
+               fr: np.ndarray) -> list[dict[str, Any]]:
     """Summary dict per final ratio (row of the (k, N) arrays)."""
     p = c.params
+    iv = cycle_intervals(cycle)
     dt = iv["dt_s"]
-    v = iv["speed_mps"]
+    v_ref = iv["speed_mps"]
+    v = pt["speed_mps"]
+    r = p.vehicle.wheel_radius_m
     wh = lambda x: (x * dt).sum(axis=-1) * J_TO_WH  # noqa: E731 - local integral helper
 
-    infeasible = (pt["shortfall_torque_nm"] > SHORTFALL_TOL_NM) | (pt["overspeed"] & (v > 0))
-    short_w = np.maximum(pt["shortfall_torque_nm"], 0.0) * v / p.vehicle.wheel_radius_m
-    short_n = np.maximum(pt["shortfall_torque_nm"], 0.0) / p.vehicle.wheel_radius_m
-    m_eq = p.vehicle.mass_kg * (p.vehicle.mass_factor_wheels + p.vehicle.mass_factor_motor_coef * pt["ratio"] ** 2)
-    decel_deficit_kph_per_s = short_n / m_eq * MPS_TO_KPH
+    infeasible = pt["reference_infeasible"]
+    short_nm = np.maximum(pt["reference_shortfall_torque_nm"], 0.0)
+    short_w = short_nm * v_ref / r
+    m_eq = p.vehicle.mass_kg * (p.vehicle.mass_factor_wheels
+                                + p.vehicle.mass_factor_motor_coef * pt["reference_ratio"] ** 2)
+    decel_deficit_kph_per_s = short_nm / r / m_eq * MPS_TO_KPH
     batt_lim = ~pt["battery_feasible"] | pt["battery_over_current"] | pt["battery_under_voltage"] | pt["battery_over_voltage"]
+    deficit_mps = np.asarray(cycle.speed_mps)[None, :] - pt["speed_samples_mps"]
+    off_trace = (deficit_mps[:, 1:] > 1e-6) | (deficit_mps[:, :-1] > 1e-6)
 
     e_int = pt["battery_internal_power_w"]
     terms = {
@@ -248,7 +384,9 @@ def _summaries(c: Components, iv: dict[str, np.ndarray], pt: dict[str, np.ndarra
         "battery": wh(pt["battery_loss_w"]),
         "friction_brake": wh(pt["friction_brake_loss_w"]),
     }
-    dist_km = float((v * dt).sum()) / 1000.0
+    dist_km = (v * dt).sum(axis=-1) / 1000.0
+    dist_ref_km = float((v_ref * dt).sum()) / 1000.0
+    still_short = (pt["shortfall_torque_nm"] > SHORTFALL_TOL_NM * 1e3) | (pt["overspeed"] & (v > 0))
     out = []
     for k in range(fr.size):
         e_dis = float(wh(np.maximum(e_int[k], 0.0)))
@@ -257,13 +395,15 @@ def _summaries(c: Components, iv: dict[str, np.ndarray], pt: dict[str, np.ndarra
         balance = sum(float(t[k]) for t in terms.values())
         inf_k = infeasible[k]
         first = float(iv["time_s"][inf_k][0]) if inf_k.any() else None
+        d_km = float(dist_km[k])
         summary = {
             "model": "backward",
             "cycle": cycle.name,
             "final_ratio": float(fr[k]),
             "gear_strategy": strategy,
             "duration_s": float(cycle.duration_s),
-            "distance_km": dist_km,
+            "distance_km": d_km,
+            "distance_ref_km": dist_ref_km,
             "energy_wheel_positive_wh": float(wh(np.maximum(pt["wheel_power_w"][k], 0.0))),
             "energy_wheel_negative_wh": float(wh(np.minimum(pt["wheel_power_w"][k], 0.0))),
             "energy_wheel_demand_positive_wh": float(wh(np.maximum(pt["wheel_power_demand_w"][k], 0.0))),
@@ -271,7 +411,7 @@ def _summaries(c: Components, iv: dict[str, np.ndarray], pt: dict[str, np.ndarra
             "energy_battery_regen_wh": e_reg,
             "energy_battery_net_wh": e_net,
             "energy_battery_terminal_net_wh": float(wh(pt["battery_terminal_power_w"][k])),
-            "consumption_wh_per_km": e_net / dist_km if dist_km > 0 else float("nan"),
+            "consumption_wh_per_km": e_net / d_km if d_km > 0 else float("nan"),
             "soc_start": float(p.battery.soc_initial),
             "soc_end": float(pt["battery_soc"][k][-1]) if pt["battery_soc"].shape[-1] else float(p.battery.soc_initial),
             "losses_wh": {name: float(terms[name][k]) for name in ("driveline", "motor", "battery", "friction_brake")},
@@ -282,7 +422,11 @@ def _summaries(c: Components, iv: dict[str, np.ndarray], pt: dict[str, np.ndarra
                 "max_shortfall_kw": float(short_w[k].max(initial=0.0)) / 1000.0,
                 "max_shortfall_kmh_per_s": float(decel_deficit_kph_per_s[k].max(initial=0.0)),
                 "first_infeasible_s": first,
-                "overspeed_s": float(dt[(pt["overspeed"][k]) & (v > 0)].sum()),
+                "overspeed_s": float(dt[pt["reference_overspeed"][k]].sum()),
+                "off_trace_s": float(dt[off_trace[k]].sum()),
+                "max_behind_kmh": float(deficit_mps[k].max(initial=0.0)) * MPS_TO_KPH,
+                "distance_deficit_m": (dist_ref_km - d_km) * 1000.0,
+                "residual_shortfall_s": float(dt[still_short[k]].sum()),
                 "battery_limit_s": float(dt[batt_lim[k]].sum()),
             },
         }
@@ -297,11 +441,11 @@ def run_warnings(summary: dict[str, Any]) -> list[str]:
     tr = summary["trace"]
     if tr["infeasible_s"] > 0:
         w.append(
-            f"the van cannot follow the {summary['cycle']} trace for {tr['infeasible_s']:.0f} s "
-            f"(first at t = {tr['first_infeasible_s']:.0f} s; largest power shortfall "
-            f"{tr['max_shortfall_kw']:.1f} kW, i.e. the van would lose {tr['max_shortfall_kmh_per_s']:.1f} km/h "
-            f"per second against the trace; {tr['overspeed_s']:.0f} s above the motor speed limit); energies are "
-            f"those of the capped motor torque")
+            f"the van cannot follow the {summary['cycle']} trace for {tr['infeasible_s']:.0f} s (first at "
+            f"t = {tr['first_infeasible_s']:.0f} s; largest power shortfall {tr['max_shortfall_kw']:.1f} kW; "
+            f"{tr['overspeed_s']:.0f} s above the motor speed limit): driven at full power it is off the trace for "
+            f"{tr['off_trace_s']:.0f} s, up to {tr['max_behind_kmh']:.1f} km/h slower, "
+            f"{tr['distance_deficit_m']:.0f} m short; energies are those of the trace it drives")
     if tr.get("battery_limit_s", 0) > 0:
         w.append(f"the battery is outside its current/voltage limits for {tr['battery_limit_s']:.0f} s")
     if abs(summary["audit_residual_pct"]) > 0.01:
@@ -314,13 +458,17 @@ def resolve_strategy(p: VehicleParams, cycle: Cycle, strategy: str | None) -> st
     return gearlib.parse_strategy(strategy or p.gears.strategy, cycle.name, n_gears=len(p.driveline.gear_ratios))
 
 
-def run_backward(params: VehicleParams, cycle: Cycle, gear_strategy: str | None = None) -> RunResult:
+def run_backward(params: VehicleParams, cycle: Cycle, gear_strategy: str | None = None,
+                 repair: bool = True) -> RunResult:
     """Run the backward model on one cycle.
 
     Args:
         params: validated parameters (final ratio included).
         cycle: the speed trace.
         gear_strategy: 'auto', 'nedc', 'schedule', 'optimal' or 'fixed:N'; None = the parameter file's.
+        repair: where the van cannot follow the trace, drive it at full power until it is back on it
+            (default); False keeps the reference trace and caps the motor torque (the energy is then
+            that of a van that does not exist, kept for comparison).
 
     Returns:
         RunResult with one row per cycle interval and the summary.
@@ -328,29 +476,28 @@ def run_backward(params: VehicleParams, cycle: Cycle, gear_strategy: str | None 
     t0 = _time.perf_counter()
     c = build_components(params)
     strategy = resolve_strategy(params, cycle, gear_strategy)
-    iv = cycle_intervals(cycle)
     fr = np.array([params.driveline.final_drive_ratio])
-    pt = _evaluate(c, iv, strategy, np.ones((1, 1)))
-    summary = _summaries(c, iv, pt, cycle, strategy, fr)[0]
-    series = {k: v for k, v in iv.items()}
-    series["speed_kph"] = iv["speed_mps"] * MPS_TO_KPH
+    pt = _evaluate(c, cycle, strategy, np.ones((1, 1)), repair=repair)
+    summary = _summaries(c, cycle, pt, strategy, fr)[0]
+    iv = cycle_intervals(cycle)
+    series = {"time_s": iv["time_s"], "dt_s": iv["dt_s"], "speed_ref_mps": iv["speed_mps"], "grade": iv["grade"]}
     for k, arr in pt.items():
-        if isinstance(arr, np.ndarray) and arr.ndim == 2:
+        if isinstance(arr, np.ndarray) and arr.ndim == 2 and arr.shape[-1] == iv["dt_s"].size:
             series[k] = np.ascontiguousarray(arr[0])
-    series["infeasible"] = (series["shortfall_torque_nm"] > SHORTFALL_TOL_NM) | (series["overspeed"] & (iv["speed_mps"] > 0))
+    series["speed_kph"] = series["speed_mps"] * MPS_TO_KPH
+    series["infeasible"] = series.pop("reference_infeasible")
     summary["runtime_s"] = _time.perf_counter() - t0
     return RunResult(series=series, summary=summary, params=params)
 
 
 def sweep_backward(params: VehicleParams, cycle: Cycle, final_ratios: np.ndarray,
-                   gear_strategy: str | None = None) -> list[dict[str, Any]]:
+                   gear_strategy: str | None = None, repair: bool = True) -> list[dict[str, Any]]:
     """Backward summaries for many final ratios at once, vectorised across the ratios."""
     fr = np.asarray(final_ratios, dtype=float).ravel()
     if fr.size == 0 or not np.all(np.isfinite(fr)) or np.any(fr <= 0):
         raise TwinInputError("final ratios must be finite numbers > 0")
     c = build_components(params)
     strategy = resolve_strategy(params, cycle, gear_strategy)
-    iv = cycle_intervals(cycle)
     scale = (fr / params.driveline.final_drive_ratio)[:, None]
-    pt = _evaluate(c, iv, strategy, scale)
-    return _summaries(c, iv, pt, cycle, strategy, fr)
+    pt = _evaluate(c, cycle, strategy, scale, repair=repair)
+    return _summaries(c, cycle, pt, strategy, fr)

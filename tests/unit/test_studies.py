@@ -299,15 +299,19 @@ def test_range_distance_energy_and_long_trace(van_params):
     t0 = time.perf_counter()
     r = range_test.run_range(van_params, cyc)
     assert time.perf_counter() - t0 < 2.0  # target < 1 s (margin for a loaded machine)
-    d_cycle_km = cyc.distance_m / 1000.0
+    # the distance the van drives in one repetition (the backward model drives the trace it can follow)
+    from twin.backward import run_backward
+
+    one = run_backward(van_params, cyc)
+    d_cycle_km = one.summary["distance_km"]
     done = [x for x in r["repetitions"] if x["completed"]]
     assert len(done) == r["repetitions_completed"] and r["end_time_in_repetition_s"] is not None
     for x in done:
         assert x["distance_km"] == pytest.approx(d_cycle_km, rel=1e-12)
     # partial distance = trace distance up to the end time, integrated here from the cycle samples
     t_end = r["end_time_in_repetition_s"]
-    keep = np.asarray(cyc.time_s) <= t_end
-    partial_km = np.trapezoid(np.asarray(cyc.speed_mps)[keep], np.asarray(cyc.time_s)[keep]) / 1000.0
+    keep = one.series["time_s"] < t_end
+    partial_km = float((one.series["speed_mps"] * one.series["dt_s"])[keep].sum()) / 1000.0
     assert r["partial_distance_km"] == pytest.approx(partial_km, rel=1e-9)
     assert r["range_km"] == pytest.approx(r["repetitions_completed"] * d_cycle_km + partial_km, rel=1e-12)
     assert r["consumption_wh_per_km"] * r["range_km"] == pytest.approx(r["usable_energy_wh"], rel=1e-12)

@@ -405,14 +405,23 @@ def _validate_grid(speed_rad_s: np.ndarray, torque_nm: np.ndarray, loss_w: np.nd
         raise TwinInputError(f"{source}: negative loss_w value (min {loss_w.min()!r} W); losses must be >= 0")
 
 
-def _bracket(grid: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _uniform_step(grid: np.ndarray) -> float | None:
+    """The spacing of a uniform grid, None if the grid is not uniform."""
+    step = (grid[-1] - grid[0]) / (grid.size - 1)
+    return float(step) if np.allclose(np.diff(grid), step, rtol=1e-12, atol=0.0) else None
+
+
+def _bracket(grid: np.ndarray, x: np.ndarray, step: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Cell index and fractional position of each ``x`` on a strictly increasing ``grid``.
 
     ``x`` is clamped to ``[grid[0], grid[-1]]``; index ``i`` is in ``[0, n-2]`` and the fraction
     ``u = (x - grid[i]) / (grid[i+1] - grid[i])`` in ``[0, 1]``.
     """
     xc = np.clip(x, grid[0], grid[-1])
-    i = np.clip(np.searchsorted(grid, xc, side="right") - 1, 0, grid.size - 2)
+    if step is not None:  # uniform grid (see _uniform_step): arithmetic instead of a search
+        i = np.minimum(((xc - grid[0]) / step).astype(np.intp), grid.size - 2)
+    else:
+        i = np.clip(np.searchsorted(grid, xc, side="right") - 1, 0, grid.size - 2)
     u = (xc - grid[i]) / (grid[i + 1] - grid[i])
     return i, u
 
@@ -638,8 +647,12 @@ class MotorMap:
         t = np.asarray(torque_nm, dtype=float)
         w, t = np.broadcast_arrays(w, t)
         t = np.where(w < 0.0, -t, t)
-        i, u = _bracket(self.speed_rad_s, np.abs(w))
-        j, v = _bracket(self.torque_nm, t)
+        steps = self.__dict__.get("_steps")
+        if steps is None:
+            steps = (_uniform_step(self.speed_rad_s), _uniform_step(self.torque_nm))
+            object.__setattr__(self, "_steps", steps)
+        i, u = _bracket(self.speed_rad_s, np.abs(w), steps[0])
+        j, v = _bracket(self.torque_nm, t, steps[1])
         grid = self.loss_grid_w
         out = (1.0 - u) * ((1.0 - v) * grid[i, j] + v * grid[i, j + 1]) + u * (
             (1.0 - v) * grid[i + 1, j] + v * grid[i + 1, j + 1]
