@@ -207,24 +207,20 @@ def select_gears(c: Components, strategy: str, time_s: np.ndarray, dt_s: np.ndar
     return np.where(moving, sel, 1)
 
 
-def _max_accel_mps2(c: Components, u: float, gears: tuple[int, ...], ratios: tuple[float, ...],
-                    f_grade: float) -> float:
-    """Largest acceleration the van can reach at speed u in any of the allowed gears (scalar)."""
+TABLE_STEP_MPS = 0.02  # speed resolution of the acceleration tables used by the trace repair
+
+
+def _net_force_tables(c: Components, ratio_scale: float, v_max_mps: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per gear (rows 0..n; row 0 = neutral) the largest tractive force minus the level road load on a
+    speed grid, and the equivalent mass of each gear: a = (table(u) - F_grade) / m_eq."""
     p = c.params
     r = p.vehicle.wheel_radius_m
-    m_w = p.vehicle.mass_kg * p.vehicle.mass_factor_wheels
-    j_m = c.inertias.motor_side_kg_m2
-    f_res = road_load.absorber_force_n(u, c.road, 1e-3) + f_grade
-    best = -math.inf
-    for g in gears:
-        if g == 0:
-            acc = -f_res / m_w
-        else:
-            i = ratios[g - 1]
-            t_env = c.drive_torque_limit_nm(float(u / r * i))
-            acc = (t_env * i * c.eta / r - f_res) / (m_w + j_m * i * i / (r * r))
-        best = acc if acc > best else best
-    return best
+    u = np.arange(0.0, v_max_mps + 2 * TABLE_STEP_MPS, TABLE_STEP_MPS)
+    ratios = np.concatenate([[0.0], c.ratios * ratio_scale])[:, None]
+    f_avail = c.drive_torque_limit_nm(u[None, :] / r * ratios) * ratios * c.eta / r
+    table = f_avail - road_load.road_load_force_n(u, c.road)[None, :]
+    m_eq = p.vehicle.mass_kg * p.vehicle.mass_factor_wheels + c.inertias.motor_side_kg_m2 * (ratios[:, 0] / r) ** 2
+    return table, m_eq
 
 
 def repair_trace(c: Components, strategy: str, time_s: np.ndarray, speed_mps: np.ndarray,
@@ -233,9 +229,10 @@ def repair_trace(c: Components, strategy: str, time_s: np.ndarray, speed_mps: np
 
     As a dyno driver does (R83: full accelerator until back on the trace): from the first interval
     it cannot follow, the van accelerates as hard as its motor allows in the allowed gears (the
-    prescribed one for 'nedc' / 'fixed:N', any for the others; a midpoint estimate of the
-    acceleration over the 1-s interval), and never drives faster than the trace; once back on the
-    trace it follows it again until the next infeasible interval.
+    prescribed one for 'nedc' / 'fixed:N', the best one otherwise), with a midpoint estimate of the
+    acceleration over each interval, and never drives faster than the trace; once back on the trace
+    it follows it again until the next infeasible interval. The largest acceleration at a speed comes
+    from tables of the motor envelope and road load per gear (`_net_force_tables`, 0.02 m/s steps).
 
     Args:
         c: component models; strategy: resolved gear strategy.
@@ -247,39 +244,50 @@ def repair_trace(c: Components, strategy: str, time_s: np.ndarray, speed_mps: np
     Returns:
         Achieved speed samples (N+1), equal to the reference wherever the van follows it.
     """
-    v_ref = speed_mps.tolist()
+    bad = np.flatnonzero(infeasible).tolist()
+    if not bad:
+        return np.asarray(speed_mps, dtype=float)
+    table, m_eq = _net_force_tables(c, ratio_scale, float(np.max(speed_mps)))
+    rows = table.tolist()
+    inv_m = (1.0 / m_eq).tolist()
+    last = len(rows[0]) - 2
+    v_ref = np.asarray(speed_mps, dtype=float).tolist()
     u = list(v_ref)
     n = len(v_ref) - 1
     dt = np.diff(time_s).tolist()
     fg = np.asarray(grade_force_n, dtype=float).tolist()
-    ratios = tuple(float(x) * ratio_scale for x in c.ratios)
-    all_gears = tuple(range(1, c.n_gears + 1))
+    prescribed = None
     if strategy == "nedc":
         prescribed = gearlib.nedc_gear_schedule(time_s[:-1] + 0.5 * np.diff(time_s)).tolist()
     elif strategy.startswith("fixed:"):
         prescribed = [int(strategy.split(":")[1])] * n
+    allowed = [(g,) for g in prescribed] if prescribed is not None else [tuple(range(1, c.n_gears + 1))] * n
+    h = 1.0 / TABLE_STEP_MPS
+    if prescribed is None and not any(fg):
+        # level road and a free gear choice: fold the gears into one table of the best acceleration
+        best = (table * (1.0 / m_eq)[:, None])[1:].max(axis=0).tolist()
+
+        def accel(x: float, k: int) -> float:
+            j = min(int(x * h), last)
+            return best[j] + (x * h - j) * (best[j + 1] - best[j])
     else:
-        prescribed = None
-    bad = np.flatnonzero(infeasible).tolist()
-    if not bad:
-        return np.asarray(speed_mps, dtype=float)
-    k = bad[0]
-    nxt = 0
+        def accel(x: float, k: int) -> float:
+            j = min(int(x * h), last)
+            f = x * h - j
+            return max((rows[g][j] + f * (rows[g][j + 1] - rows[g][j]) - fg[k]) * inv_m[g] for g in allowed[k])
+
+    k, nxt = bad[0], 0
     while k < n:
         u0 = u[k]
         if u0 >= v_ref[k] - 1e-9 and not infeasible[k]:
-            # on the trace again: jump to the next infeasible interval
-            while nxt < len(bad) and bad[nxt] <= k:
+            while nxt < len(bad) and bad[nxt] <= k:  # back on the trace: jump to the next infeasible interval
                 nxt += 1
             if nxt == len(bad):
                 break
             k = bad[nxt]
             continue
-        gears = all_gears if prescribed is None else (prescribed[k],)
-        a0 = _max_accel_mps2(c, u0, gears, ratios, fg[k])
-        um = max(0.0, u0 + 0.5 * a0 * dt[k])
-        a1 = _max_accel_mps2(c, um, gears, ratios, fg[k])
-        u[k + 1] = min(v_ref[k + 1], max(0.0, u0 + a1 * dt[k]))
+        um = max(0.0, u0 + 0.5 * accel(u0, k) * dt[k])
+        u[k + 1] = min(v_ref[k + 1], max(0.0, u0 + accel(um, k) * dt[k]))
         k += 1
     return np.asarray(u, dtype=float)
 
