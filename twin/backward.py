@@ -298,8 +298,8 @@ def _intervals(time_s: np.ndarray, speed_mps: np.ndarray) -> tuple[np.ndarray, n
     return dt, 0.5 * (speed_mps[..., :-1] + speed_mps[..., 1:]), np.diff(speed_mps, axis=-1) / dt
 
 
-def _evaluate(c: Components, cycle: Cycle, strategy: str, fr_scale: np.ndarray, repair: bool = True
-              ) -> dict[str, np.ndarray]:
+def _evaluate(c: Components, cycle: Cycle, strategy: str, fr_scale: np.ndarray, repair: bool = True,
+              gears: np.ndarray | None = None, regen_scale: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Whole backward pipeline on arrays of shape (k, N): k final ratios x N intervals.
 
     1. the reference trace: demand, gears, and where the van cannot follow it;
@@ -318,14 +318,17 @@ def _evaluate(c: Components, cycle: Cycle, strategy: str, fr_scale: np.ndarray, 
 
     f_ref = wheel_force_demand_n(c, v_ref, a_ref, iv["grade"])
     t_ref = np.broadcast_to(f_ref * r, (k_rows, v_ref.size))
-    gear = select_gears(c, strategy, time_s, dt, v_ref, a_ref, t_ref, fr_scale)
+    if gears is not None:  # a given gear per interval (e.g. the gears a forward run used)
+        gear = np.broadcast_to(np.asarray(gears, dtype=int), t_ref.shape)
+    else:
+        gear = select_gears(c, strategy, time_s, dt, v_ref, a_ref, t_ref, fr_scale)
     ratio = ratio_ref = ratio_of_gear[gear] * fr_scale
     ref = powertrain_point(c, v_ref, a_ref, t_ref, ratio, with_losses=False)
     infeasible_ref = (ref["shortfall_torque_nm"] > SHORTFALL_TOL_NM) | (ref["overspeed"] & (v_ref > 0))
 
     speeds = np.broadcast_to(np.asarray(cycle.speed_mps, dtype=float), (k_rows, t.size))
     v, a, t_w = np.broadcast_to(v_ref, (k_rows, v_ref.size)), np.broadcast_to(a_ref, (k_rows, v_ref.size)), t_ref
-    if repair and infeasible_ref.any():
+    if repair and gears is None and infeasible_ref.any():
         speeds = np.array(speeds)
         for row in np.flatnonzero(infeasible_ref.any(axis=1)):
             speeds[row] = repair_trace(c, strategy, t, speeds[row], f_grade, infeasible_ref[row],
@@ -335,7 +338,7 @@ def _evaluate(c: Components, cycle: Cycle, strategy: str, fr_scale: np.ndarray, 
         gear = select_gears(c, strategy, time_s, dt, v, a, t_w, fr_scale)
         ratio = ratio_of_gear[gear] * fr_scale
 
-    regen_ok = np.ones_like(t_w)
+    regen_ok = np.ones_like(t_w) if regen_scale is None else np.broadcast_to(regen_scale, t_w.shape).astype(float)
     b = p.battery
     for _ in range(2):  # second pass only where the battery refused charge (SOC at its maximum)
         pt = powertrain_point(c, v, a, t_w, ratio, regen_allowed=regen_ok)
@@ -467,7 +470,8 @@ def resolve_strategy(p: VehicleParams, cycle: Cycle, strategy: str | None) -> st
 
 
 def run_backward(params: VehicleParams, cycle: Cycle, gear_strategy: str | None = None,
-                 repair: bool = True) -> RunResult:
+                 repair: bool = True, gears: np.ndarray | None = None,
+                 regen_scale: np.ndarray | None = None) -> RunResult:
     """Run the backward model on one cycle.
 
     Args:
@@ -477,6 +481,10 @@ def run_backward(params: VehicleParams, cycle: Cycle, gear_strategy: str | None 
         repair: where the van cannot follow the trace, drive it at full power until it is back on it
             (default); False keeps the reference trace and caps the motor torque (the energy is then
             that of a van that does not exist, kept for comparison).
+        gears: optional gear per interval (0 = disconnected) instead of the strategy's choice
+            (`twin compare` replays the forward run's gears); no repair then.
+        regen_scale: optional factor (0..1) per interval on the regenerative share of braking
+            (`twin compare` replays the forward run's brake blending).
 
     Returns:
         RunResult with one row per cycle interval and the summary.
@@ -485,8 +493,10 @@ def run_backward(params: VehicleParams, cycle: Cycle, gear_strategy: str | None 
     c = build_components(params)
     strategy = resolve_strategy(params, cycle, gear_strategy)
     fr = np.array([params.driveline.final_drive_ratio])
-    pt = _evaluate(c, cycle, strategy, np.ones((1, 1)), repair=repair)
-    summary = _summaries(c, cycle, pt, strategy, fr)[0]
+    if gears is not None and len(gears) != len(cycle.time_s) - 1:
+        raise TwinInputError(f"gears: need one gear per interval ({len(cycle.time_s) - 1}), got {len(gears)}")
+    pt = _evaluate(c, cycle, strategy, np.ones((1, 1)), repair=repair, gears=gears, regen_scale=regen_scale)
+    summary = _summaries(c, cycle, pt, "given" if gears is not None else strategy, fr)[0]
     iv = cycle_intervals(cycle)
     series = {"time_s": iv["time_s"], "dt_s": iv["dt_s"], "speed_ref_mps": iv["speed_mps"], "grade": iv["grade"]}
     for k, arr in pt.items():

@@ -96,6 +96,33 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_compare(args: argparse.Namespace) -> int:
+    """Both models on one cycle with the attribution of their difference."""
+    from twin.cycles import load_cycle
+    from twin.io import prepare_out_dir, to_json
+    from twin.studies import compare
+
+    scene = _check_scene(args.scene)
+    params = load_params_for(args, args.scene)
+    cycle = load_cycle(args.cycle)
+    out = None
+    if args.out:
+        out = prepare_out_dir(args.out)
+        existing = [n for n in ("compare.json", "compare.csv", "compare.png") if (out / n).exists()]
+        if existing and not args.force:
+            raise TwinInputError(f"output file '{out / existing[0]}' exists (pass --force to overwrite)")
+    res = compare.run_compare(params, cycle, scene, args.gears)
+    if args.json:
+        print(to_json({k: v for k, v in res.items() if k != "series"}))
+    else:
+        print(compare.format_text(res))
+    if out is not None:
+        compare.write_outputs(res, out)
+        if not args.json:
+            print(f"results written to {out}/")
+    return 0
+
+
 def cmd_check(args: argparse.Namespace) -> int:
     """Print derived figures and the data conflicts of a parameter set."""
     from twin.checks import conflicts, derived_figures
@@ -171,6 +198,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="write timeseries.csv, summary.json, params.yaml and plots here")
     _common(p)
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("compare", help="forward vs backward on one cycle, with the causes of their difference",
+                       description="Run both models on one cycle; split the battery-energy difference into "
+                                   "driver deviation, integration step, shift transients, brake blending and "
+                                   "rotating inertia (rows add up to the total).",
+                       epilog="example: twin compare --cycle wltc3b --fr 3.54 --out runs/cmp")
+    p.add_argument("--cycle", required=True, help="cycle name or CSV path")
+    p.add_argument("--scene", default="scenes/dyno.xml", help="MJCF scene (default scenes/dyno.xml)")
+    p.add_argument("--gears", metavar="STRATEGY", default=None, help="gear strategy (default: the parameter file's)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--out", metavar="DIR", help="write compare.json, compare.csv, compare.png here")
+    p.add_argument("--force", action="store_true", help="overwrite existing output files")
+    _common(p)
+    p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("check", help="derived figures and data conflicts of the parameter set",
                        epilog="example: twin check --fr 3.54")

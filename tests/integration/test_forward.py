@@ -142,3 +142,17 @@ def test_negative_or_nan_gain_rejected(van_params):
     for bad in ("driver.kp_n_per_mps=-1", "driver.ki_n_per_m=.nan"):
         with pytest.raises(TwinInputError, match="driver"):
             apply_overrides(van_params, [bad])
+
+
+def test_compare_attribution_adds_up(van_params):
+    """twin compare: the attribution rows add up to forward - backward exactly."""
+    from twin.studies.compare import ROWS, run_compare
+
+    n = load_cycle("nedc")
+    k = n.time_s <= 195.0
+    res = run_compare(van_params, Cycle("nedc", n.time_s[k], n.speed_mps[k]), DYNO)
+    assert [r["cause"] for r in res["attribution"]] == list(ROWS)
+    assert res["attribution_sum_wh"] == pytest.approx(res["difference_wh"], abs=1e-9)
+    assert res["difference_wh"] == pytest.approx(
+        res["forward"]["energy_battery_net_wh"] - res["backward"]["energy_battery_net_wh"], rel=1e-12)
+    assert abs(res["difference_pct"]) < 2.0
