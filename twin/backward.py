@@ -131,18 +131,29 @@ def powertrain_point(c: Components, speed_mps: np.ndarray, accel_mps2: np.ndarra
         "overspeed": w_m > p.motor.max_speed_rad_s,
     }
     if with_losses:
-        p_mech = t_m * w_m
-        loss = c.motor_map.loss_w(w_m, t_m)
-        out.update({
-            "motor_power_mech_w": p_mech,
-            "motor_loss_w": loss,
-            "motor_power_elec_w": p_mech + loss,
-            "driveline_loss_w": driveline.driveline_loss_w(t_gb, w_m, c.eta),
-            "motor_side_inertia_power_w": np.where(connected, j_m * alpha_m * w_m, 0.0),
-            "friction_brake_loss_w": -t_fric * w_wheel,
-            "wheel_power_w": t_ach * w_wheel,
-        })
+        add_powers(c, out, speed_mps, accel_mps2, ratio)
     return out
+
+
+def add_powers(c: Components, pt: dict[str, np.ndarray], speed_mps: np.ndarray, accel_mps2: np.ndarray,
+               ratio: np.ndarray) -> dict[str, np.ndarray]:
+    """Every power term [W] of operating points solved by `powertrain_point` (in place, returned)."""
+    r = c.params.vehicle.wheel_radius_m
+    j_m = c.inertias.motor_side_kg_m2
+    w_m, t_m = pt["motor_speed_rad_s"], pt["motor_torque_nm"]
+    w_wheel = speed_mps / r
+    p_mech = t_m * w_m
+    loss = c.motor_map.loss_w(w_m, t_m)
+    pt.update({
+        "motor_power_mech_w": p_mech,
+        "motor_loss_w": loss,
+        "motor_power_elec_w": p_mech + loss,
+        "driveline_loss_w": driveline.driveline_loss_w(pt["gearbox_input_torque_nm"], w_m, c.eta),
+        "motor_side_inertia_power_w": np.where(ratio > 0.0, j_m * (accel_mps2 / r * ratio) * w_m, 0.0),
+        "friction_brake_loss_w": -pt["friction_brake_torque_nm"] * w_wheel,
+        "wheel_power_w": pt["wheel_torque_nm"] * w_wheel,
+    })
+    return pt
 
 
 def _nearest_feasible(selected: np.ndarray, feasible_by_gear: np.ndarray) -> np.ndarray:
@@ -187,11 +198,23 @@ def select_gears(c: Components, strategy: str, time_s: np.ndarray, dt_s: np.ndar
         return np.where(moving, int(strategy.split(":")[1]), 0)
     ratios = c.ratios.reshape((n,) + (1,) * len(shape)) * final_ratio_scale[None]
     if strategy == "schedule":
-        feasible, _ = _feasible_by_gear(c, v[None], a[None], wheel_torque_nm[None], ratios)
         if v.ndim == 1:
             sel = np.broadcast_to(gearlib.schedule_gears_vectorised(v, c.schedule), shape)
         else:
             sel = np.stack([gearlib.schedule_gears_vectorised(row, c.schedule) for row in v])
+        # kick-down: only where the scheduled gear cannot deliver, look at the other gears
+        v2, a2 = np.broadcast_to(v, shape), np.broadcast_to(a, shape)
+        ratio_sel = np.concatenate([[0.0], c.ratios])[sel] * final_ratio_scale
+        ok_sel, _ = _feasible_by_gear(c, v2, a2, wheel_torque_nm, ratio_sel)
+        bad = ~ok_sel & moving
+        if not bad.any():
+            return np.where(moving, sel, 1)
+        idx = np.nonzero(bad)
+        sub_ratios = c.ratios[:, None] * np.broadcast_to(final_ratio_scale, shape)[idx][None, :]
+        feas_sub, _ = _feasible_by_gear(c, v2[idx][None], a2[idx][None], wheel_torque_nm[idx][None], sub_ratios)
+        out = np.array(sel)
+        out[idx] = _nearest_feasible(sel[idx], feas_sub)
+        return np.where(moving, out, 1)
     elif strategy == "optimal":
         per = powertrain_point(c, v[None], a[None], wheel_torque_nm[None], np.broadcast_to(ratios, (n,) + shape))
         feasible = (per["shortfall_torque_nm"] <= SHORTFALL_TOL_NM) & ~per["overspeed"]
@@ -292,6 +315,75 @@ def repair_trace(c: Components, strategy: str, time_s: np.ndarray, speed_mps: np
     return np.asarray(u, dtype=float)
 
 
+def repair_traces(c: Components, strategy: str, time_s: np.ndarray, speed_mps: np.ndarray,
+                  grade_force_n: np.ndarray, infeasible: np.ndarray, ratio_scale: np.ndarray) -> np.ndarray:
+    """`repair_trace` for many rows (final ratios) at once: the same law, stepped in time with numpy
+    across the rows (the per-row Python loop would cost a millisecond per row in a sweep).
+
+    Args:
+        speed_mps: reference samples (N+1); infeasible: (k, N); ratio_scale: (k,).
+
+    Returns:
+        Achieved speed samples (k, N+1).
+    """
+    k_rows, n = infeasible.shape
+    v_ref = np.asarray(speed_mps, dtype=float)
+    u = np.tile(v_ref, (k_rows, 1))
+    steps = np.flatnonzero(infeasible.any(axis=0))
+    if steps.size == 0:
+        return u
+    v_top = float(v_ref.max())
+    tabs = [_net_force_tables(c, float(sc), v_top) for sc in ratio_scale]
+    table = np.stack([t for t, _ in tabs])  # (k, n_gears + 1, G)
+    inv_m = np.stack([1.0 / m for _, m in tabs])  # (k, n_gears + 1)
+    accel_tab = table * inv_m[:, :, None]  # acceleration on the level, per gear
+    grade_acc = np.asarray(grade_force_n, dtype=float)[None, None, :] * inv_m[:, :, None]  # (k, g, N)
+    last = table.shape[-1] - 2
+    h = 1.0 / TABLE_STEP_MPS
+    dt = np.diff(time_s)
+    if strategy == "nedc":
+        prescribed = gearlib.nedc_gear_schedule(time_s[:-1] + 0.5 * dt)
+    elif strategy.startswith("fixed:"):
+        prescribed = np.full(n, int(strategy.split(":")[1]))
+    else:
+        prescribed = None
+    rows = np.arange(k_rows)
+    gear_idx = np.arange(1, table.shape[1])
+    flat_free = prescribed is None and not np.any(grade_force_n)
+    best = accel_tab[:, 1:, :].max(axis=1) if flat_free else None  # as in repair_trace: gears folded
+
+    def accel(x: np.ndarray, k: int) -> np.ndarray:
+        j = np.minimum((x * h).astype(np.intp), last)
+        f = x * h - j
+        if best is not None:
+            b0 = best[rows, j]
+            return b0 + f * (best[rows, j + 1] - b0)
+        if prescribed is not None:
+            g = int(prescribed[k])
+            t0 = accel_tab[rows, g, j]
+            return t0 + f * (accel_tab[rows, g, j + 1] - t0) - grade_acc[:, g, k]
+        t0 = accel_tab[rows[:, None], gear_idx, j[:, None]]
+        t1 = accel_tab[rows[:, None], gear_idx, (j + 1)[:, None]]
+        return (t0 + f[:, None] * (t1 - t0) - grade_acc[:, 1:, k]).max(axis=1)
+
+    k = int(steps[0])
+    nxt = 0
+    while k < n:
+        active = (u[:, k] < v_ref[k] - 1e-9) | infeasible[:, k]
+        if not active.any():
+            nxt = int(np.searchsorted(steps, k, side="right"))
+            if nxt >= steps.size:
+                break
+            k = int(steps[nxt])
+            continue
+        u0 = u[:, k]
+        um = np.maximum(0.0, u0 + 0.5 * accel(u0, k) * dt[k])
+        u1 = np.minimum(v_ref[k + 1], np.maximum(0.0, u0 + accel(um, k) * dt[k]))
+        u[:, k + 1] = np.where(active, u1, v_ref[k + 1])
+        k += 1
+    return u
+
+
 def _intervals(time_s: np.ndarray, speed_mps: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """dt (N,), mean speed and acceleration ((..., N)) of speed samples (..., N+1)."""
     dt = np.diff(time_s)
@@ -323,30 +415,49 @@ def _evaluate(c: Components, cycle: Cycle, strategy: str, fr_scale: np.ndarray, 
     else:
         gear = select_gears(c, strategy, time_s, dt, v_ref, a_ref, t_ref, fr_scale)
     ratio = ratio_ref = ratio_of_gear[gear] * fr_scale
-    ref = powertrain_point(c, v_ref, a_ref, t_ref, ratio, with_losses=False)
+    regen_ok = np.ones_like(t_ref) if regen_scale is None else np.broadcast_to(regen_scale, t_ref.shape).astype(float)
+    ref = powertrain_point(c, v_ref, a_ref, t_ref, ratio, regen_allowed=regen_ok, with_losses=False)
     infeasible_ref = (ref["shortfall_torque_nm"] > SHORTFALL_TOL_NM) | (ref["overspeed"] & (v_ref > 0))
 
     speeds = np.broadcast_to(np.asarray(cycle.speed_mps, dtype=float), (k_rows, t.size))
     v, a, t_w = np.broadcast_to(v_ref, (k_rows, v_ref.size)), np.broadcast_to(a_ref, (k_rows, v_ref.size)), t_ref
+    pt = None  # the driven trace is the reference unless it is repaired below
     if repair and gears is None and infeasible_ref.any():
         speeds = np.array(speeds)
-        for row in np.flatnonzero(infeasible_ref.any(axis=1)):
+        bad_rows = np.flatnonzero(infeasible_ref.any(axis=1))
+        if bad_rows.size == 1:
+            row = int(bad_rows[0])
             speeds[row] = repair_trace(c, strategy, t, speeds[row], f_grade, infeasible_ref[row],
                                        float(fr_scale[row, 0]))
+        else:
+            speeds[bad_rows] = repair_traces(c, strategy, t, speeds[0], f_grade, infeasible_ref[bad_rows],
+                                             fr_scale[bad_rows, 0])
         _, v, a = _intervals(t, speeds)
         t_w = wheel_force_demand_n(c, v, a, iv["grade"]) * r
         gear = select_gears(c, strategy, time_s, dt, v, a, t_w, fr_scale)
         ratio = ratio_of_gear[gear] * fr_scale
-
-    regen_ok = np.ones_like(t_w) if regen_scale is None else np.broadcast_to(regen_scale, t_w.shape).astype(float)
-    b = p.battery
-    for _ in range(2):  # second pass only where the battery refused charge (SOC at its maximum)
         pt = powertrain_point(c, v, a, t_w, ratio, regen_allowed=regen_ok)
-        bt = batt.simulate_power_profile(pt["motor_power_elec_w"], dt, c.battery, c.battery_limits, b.soc_initial)
-        refused = (bt["charge_accepted_fraction"] < 1.0) & (pt["motor_power_elec_w"] < 0.0) & (regen_ok > 0.0)
-        if not refused.any():
-            break
+    if pt is None:
+        pt = add_powers(c, dict(ref), v, a, ratio)
+
+    b = p.battery
+    bt = batt.simulate_power_profile(pt["motor_power_elec_w"], dt, c.battery, c.battery_limits, b.soc_initial)
+    refused = (bt["charge_accepted_fraction"] < 1.0) & (pt["motor_power_elec_w"] < 0.0) & (regen_ok > 0.0)
+    if refused.any():
+        # where the battery refused charge (at its maximum SOC or voltage) the friction brakes take
+        # that braking instead: redo those rows once with regeneration off at the refused steps
+        rows = np.flatnonzero(refused.any(axis=1))
         regen_ok = np.where(refused, 0.0, regen_ok)
+        v2, a2, t2 = (np.broadcast_to(x, t_w.shape)[rows] for x in (v, a, t_w))
+        sub = powertrain_point(c, v2, a2, t2, ratio[rows], regen_allowed=regen_ok[rows])
+        bsub = batt.simulate_power_profile(sub["motor_power_elec_w"], dt, c.battery, c.battery_limits, b.soc_initial)
+        pt = {key: np.array(np.broadcast_to(val, t_w.shape)) for key, val in pt.items()}
+        bt = {key: np.array(val) for key, val in bt.items()}
+        for key, val in sub.items():
+            pt[key][rows] = val
+        for key in bt:
+            if bt[key].shape[:1] == (t_w.shape[0],):
+                bt[key][rows] = bsub[key]
     pt["speed_mps"] = v
     pt["accel_mps2"] = a
     pt["speed_samples_mps"] = speeds

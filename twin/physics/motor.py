@@ -120,13 +120,13 @@ def torque_limit_nm(
         return at_max * min(1.0, max(0.0, 1.0 - (w - max_speed_rad_s) / taper_rad_s))
 
     w = np.abs(np.asarray(speed_rad_s, dtype=float))
-    # P/w with w = 0 -> +inf, so that the torque limit governs at standstill.
-    with np.errstate(divide="ignore"):
-        power_limited_nm = np.where(w > 0.0, peak_power_w / np.where(w > 0.0, w, 1.0), np.inf)
-    below_max_nm = np.minimum(peak_torque_nm, power_limited_nm)
-    at_max_nm = min(peak_torque_nm, peak_power_w / max_speed_rad_s)
-    taper = np.clip(1.0 - (w - max_speed_rad_s) / taper_rad_s, 0.0, 1.0)
-    out = np.where(w <= max_speed_rad_s, below_max_nm, at_max_nm * taper)
+    # min(T_peak, P_peak / w) with w clamped to [w_base, w_max] (below the base speed the torque
+    # limit governs, above w_max the value at w_max), times the taper (1 up to w_max): the same
+    # two-branch equation in five array operations
+    w_base = peak_power_w / peak_torque_nm
+    out = peak_power_w / np.clip(w, min(w_base, max_speed_rad_s), max_speed_rad_s)
+    np.minimum(out, peak_torque_nm, out=out)
+    out *= np.clip(1.0 - (w - max_speed_rad_s) / taper_rad_s, 0.0, 1.0)
     return out if out.ndim else float(out)
 
 
