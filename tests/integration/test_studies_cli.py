@@ -24,13 +24,16 @@ def test_sweep_json_marks_feasibility_and_optimum(capsys):
         assert [p["fr"] for p in c["points"]] == [3.5, 3.75, 4.0, 4.25, 4.5]
         for p in c["points"]:
             assert set(p) == {"fr", "consumption_wh_per_km", "feasible", "infeasible_s", "energy_battery_net_wh",
-                              "soc_end"}
+                              "soc_end", "distance_km", "distance_deficit_m"}
             assert p["feasible"] == (p["infeasible_s"] == 0)
         feas = [p for p in c["points"] if p["feasible"]]
         if feas:
             assert c["optimum_fr"] == min(feas, key=lambda p: p["consumption_wh_per_km"])["fr"]
-        else:
-            assert c["optimum_fr"] is None and "cannot follow" in c["note"]
+        else:  # the optimum among the ratios that come closest to the trace's distance
+            near = [p for p in c["points"]
+                    if p["distance_deficit_m"] <= min(q["distance_deficit_m"] for q in c["points"]) + 10.0]
+            assert c["optimum_fr"] == min(near, key=lambda p: p["consumption_wh_per_km"])["fr"]
+            assert c["optimum_basis"] == "closest to the trace" and "cannot follow" in c["note"]
 
 
 def test_sweep_out_refuses_overwrite_unless_force(capsys, tmp_path):
@@ -40,7 +43,8 @@ def test_sweep_out_refuses_overwrite_unless_force(capsys, tmp_path):
     for name in ("sweep.csv", "sweep.json", "sweep.png"):
         assert (out / name).is_file(), name
     header = (out / "sweep.csv").read_text().splitlines()[0]
-    assert header == "cycle,fr,consumption_wh_per_km,feasible,infeasible_s,energy_battery_net_wh,soc_end"
+    assert header == ("cycle,fr,consumption_wh_per_km,feasible,infeasible_s,energy_battery_net_wh,soc_end,"
+                      "distance_km,distance_deficit_m")
     before = (out / "sweep.csv").read_bytes()
     code, _, err = run_cli(capsys, "sweep", "--fr", "4.0", "--cycle", "nedc", "--out", str(out))
     assert code == 2 and "exists" in err and len(err.strip().splitlines()) == 1

@@ -79,13 +79,15 @@ def test_sweep_optimum_is_least_consumption_among_feasible_points(van_params):
     assert res["n_feasible"] == len(feas)
 
 
-def test_sweep_optimum_none_when_nothing_feasible():
-    pts = [{"fr": 3.0, "consumption_wh_per_km": 100.0, "feasible": False, "infeasible_s": 5.0},
-           {"fr": 4.0, "consumption_wh_per_km": 90.0, "feasible": False, "infeasible_s": 9.0},
-           {"fr": 5.0, "consumption_wh_per_km": 95.0, "feasible": False, "infeasible_s": 5.0}]
+def test_sweep_optimum_when_nothing_feasible():
+    """No ratio follows the cycle: the cheaper ratio that drives much less distance is not chosen."""
+    pts = [{"fr": 3.0, "consumption_wh_per_km": 100.0, "feasible": False, "infeasible_s": 5.0, "distance_deficit_m": 50.0},
+           {"fr": 4.0, "consumption_wh_per_km": 90.0, "feasible": False, "infeasible_s": 9.0, "distance_deficit_m": 400.0},
+           {"fr": 5.0, "consumption_wh_per_km": 95.0, "feasible": False, "infeasible_s": 5.0, "distance_deficit_m": 55.0}]
     o = sweep.optimum(pts)
-    assert o["optimum_fr"] is None and o["closest_fr"] == 5.0 and o["closest_infeasible_s"] == 5.0
-    assert "no optimum" in o["note"]
+    assert o["closest_fr"] == 5.0 and o["closest_infeasible_s"] == 5.0
+    assert o["optimum_fr"] == 5.0 and o["optimum_basis"] == "closest to the trace"
+    assert "cannot follow" in o["note"]
     pts[1]["feasible"], pts[1]["infeasible_s"] = True, 0.0
     assert sweep.optimum(pts)["optimum_fr"] == 4.0
 

@@ -40,6 +40,8 @@ def point_from_summary(summary: dict[str, Any], fr: float) -> dict[str, Any]:
         "infeasible_s": inf_s,
         "energy_battery_net_wh": float(summary["energy_battery_net_wh"]),
         "soc_end": float(summary["soc_end"]),
+        "distance_km": float(summary["distance_km"]),
+        "distance_deficit_m": float(summary.get("trace", {}).get("distance_deficit_m", 0.0)),
     }
 
 
@@ -50,14 +52,24 @@ def _forward_point(model: str, params: VehicleParams, cycle: Cycle, fr: float, g
     return point_from_summary(res.summary, fr)
 
 
+CLOSEST_DISTANCE_TOL_M = 10.0
+"""When no ratio follows the whole cycle, ratios count as 'driving the cycle as well as any ratio can'
+when they fall short of the trace's distance by at most this much more than the best ratio does."""
+
+
 def optimum(points: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """The best ratio of a cycle's points.
 
+    The least consumption among the ratios where the van follows the whole trace. If no ratio does,
+    consumption alone would favour a ratio that simply drives slower (a long ratio that tops out
+    early covers less distance at lower speed), so the optimum is then taken among the ratios that
+    drive the cycle as well as any ratio can: distance deficit within `CLOSEST_DISTANCE_TOL_M` of
+    the smallest one.
+
     Returns:
-        ``optimum_fr``: the least consumption among feasible points (None if none is feasible);
-        ``n_feasible``; ``closest_fr`` / ``closest_infeasible_s``: among the points with the fewest
-        seconds the van cannot follow, the least consumption (reported when nothing is feasible);
-        ``note``: a plain sentence.
+        ``optimum_fr``, ``optimum_consumption_wh_per_km``, ``optimum_basis`` ('follows the trace' or
+        'closest to the trace'), ``n_feasible``, ``closest_fr`` / ``closest_infeasible_s`` (the
+        fewest seconds off), and ``note``: a plain sentence.
     """
     feas = [p for p in points if p["feasible"]]
     out: dict[str, Any] = {"optimum_fr": None, "n_feasible": len(feas)}
@@ -65,6 +77,7 @@ def optimum(points: Sequence[dict[str, Any]]) -> dict[str, Any]:
         best = min(feas, key=lambda p: (p["consumption_wh_per_km"], p["fr"]))
         out["optimum_fr"] = best["fr"]
         out["optimum_consumption_wh_per_km"] = best["consumption_wh_per_km"]
+        out["optimum_basis"] = "follows the trace"
         out["note"] = (f"least consumption among the {len(feas)} ratios where the van follows the trace: "
                        f"{best['fr']:g} ({best['consumption_wh_per_km']:.1f} Wh/km)")
         return out
@@ -73,8 +86,17 @@ def optimum(points: Sequence[dict[str, Any]]) -> dict[str, Any]:
                   key=lambda p: (p["consumption_wh_per_km"], p["fr"]))
     out["closest_fr"] = closest["fr"]
     out["closest_infeasible_s"] = least
+    deficits = [p.get("distance_deficit_m", 0.0) for p in points]
+    d_min = min(deficits)
+    near = [p for p, d in zip(points, deficits) if d <= d_min + CLOSEST_DISTANCE_TOL_M]
+    best = min(near, key=lambda p: (p["consumption_wh_per_km"], p["fr"]))
+    out["optimum_fr"] = best["fr"]
+    out["optimum_consumption_wh_per_km"] = best["consumption_wh_per_km"]
+    out["optimum_basis"] = "closest to the trace"
     out["note"] = (f"the van cannot follow this cycle at any of the {len(points)} ratios (at least {least:.0f} s "
-                   f"behind the trace, at ratio {closest['fr']:g}); no optimum")
+                   f"off the trace); among the {len(near)} ratios that drive it as well as any can (distance "
+                   f"short by at most {d_min + CLOSEST_DISTANCE_TOL_M:.0f} m), {best['fr']:g} uses least "
+                   f"({best['consumption_wh_per_km']:.1f} Wh/km)")
     return out
 
 
