@@ -27,7 +27,7 @@ from twin.studies import DEFAULT_SCENE, check_model, new_figure, rows_to_csv, ru
 
 OUTPUT_FILES = ("sweep.csv", "sweep.json", "sweep.png")
 CSV_COLUMNS = ("cycle", "fr", "consumption_wh_per_km", "feasible", "infeasible_s", "energy_battery_net_wh",
-               "soc_end")
+               "soc_end", "distance_km", "distance_deficit_m")
 
 
 def point_from_summary(summary: dict[str, Any], fr: float) -> dict[str, Any]:
