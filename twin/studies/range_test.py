@@ -174,9 +174,11 @@ def format_text(result: dict[str, Any]) -> str:
     """Range, energy per km and SOC per repetition."""
     lines = []
     for r in result["results"]:
+        done = [x["distance_km"] for x in r["repetitions"] if x["completed"]]
+        per_rep = sum(done) / len(done) if done else r["cycle_distance_km"]
         lines.append(f"{r['cycle']} at final ratio {r['fr']:g} ({r['gear_strategy']} gears): range "
-                     f"{r['range_km']:.1f} km = {r['repetitions_completed']} x {r['cycle_distance_km']:.3f} km + "
-                     f"{r['partial_distance_km']:.3f} km; "
+                     f"{r['range_km']:.1f} km = {r['repetitions_completed']} x {per_rep:.3f} km driven "
+                     f"(trace {r['cycle_distance_km']:.3f} km) + {r['partial_distance_km']:.3f} km; "
                      f"usable energy {r['usable_energy_wh'] / 1000:.2f} kWh at the terminals, "
                      f"{r['consumption_wh_per_km']:.1f} Wh/km")
         end = (f"ended by the battery: {r['end_reason']} at t = {r['end_time_in_repetition_s']:.0f} s of repetition "

@@ -154,9 +154,10 @@ def _differences(pairs: dict[str, Any], sw: dict[str, Any], top: dict[str, Any],
     if any_behind:
         out.append("Seconds behind the trace on one cycle: " + "; ".join(
             f"{CYCLE_LABEL[c]} {behind[c][0]:.0f} s at 4.3, {behind[c][1]:.0f} s at 3.54" for c in CYCLES)
-            + ". Where the van falls behind, the backward model books the energy of the capped motor torque, which "
-              "is less than following the trace would take, so whole-cycle energies of two axles that fall behind "
-              "differently do not compare like for like.")
+            + ". Where the van cannot follow, the backward model drives it at full power until it is back on the "
+              "trace (as R83 asks of a dyno driver), so both axles drive nearly the same distance and their energies "
+              "compare; the forward MuJoCo model does the same with its PI driver (`twin compare` shows the two "
+              "agree within about 1 %).")
     whole = "; ".join(f"{CYCLE_LABEL[c]} {pairs[c]['saving_wh']:+.0f} Wh ({pairs[c]['saving_pct']:+.1f} %)"
                       for c in CYCLES)
     contrary = [c for c in CYCLES if pairs[c]["saving_wh"] < 0]

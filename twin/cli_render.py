@@ -1,0 +1,321 @@
+"""Command line for videos: the video options of `twin run`, and `twin render RUN_DIR`.
+
+`twin run SCENE --cycle NEDC --video run.mp4` renders the forward run it has just simulated;
+`twin render RUN_DIR --video run.mp4` renders a run saved with `twin run ... --out RUN_DIR`
+(trajectory.npz, params.yaml, summary.json) without simulating again.
+
+Nothing here imports mujoco at module level: `twin.render` (which chooses the OpenGL backend before
+importing mujoco) is imported by `check_video_args`, `render_run_result` and the `render` handler,
+which run before `twin run` simulates. Every user error is one `TwinInputError` line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from twin.errors import TwinInputError
+
+__all__ = ["add_video_args", "check_video_args", "cmd_render", "register", "render_run_result"]
+
+_SIZE_DEFAULT = "1280x720"  # twin.render.DEFAULT_SIZE (kept literal: building the parser must not import mujoco)
+_QUALITIES = ("draft", "final")
+
+
+def _float(flag: str) -> Callable[[str], float]:
+    def parse(text: str) -> float:
+        try:
+            return float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{flag} expects a number, got {text!r}") from None
+    return parse
+
+
+def _speedup(text: str) -> float | None:
+    if text.strip().lower() == "auto":
+        return None
+    return _float("--speedup")(text)
+
+
+def _size(text: str) -> tuple[int, int]:
+    parts = text.lower().replace("×", "x").split("x")
+    try:
+        w, h = (int(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--size expects WIDTHxHEIGHT in pixels, e.g. 1280x720, got {text!r}") from None
+    return w, h
+
+
+def add_video_args(parser: argparse.ArgumentParser, video_help: str | None = None) -> None:
+    """Add --video, --camera, --size, --fps, --speedup, --start, --end, --quality, --no-overlay, --spin.
+
+    Defaults are left as None and filled in by `check_video_args` from `twin.render`, so building
+    the parser stays free of mujoco.
+
+    Args:
+        parser: the (sub-)command's parser.
+        video_help: help text of --video (the default says it renders the run just simulated).
+    """
+    g = parser.add_argument_group("video (forward model; rendered off-screen, EGL or OSMesa)")
+    g.add_argument("--video", metavar="PATH.mp4",
+                   help=video_help or "render the forward run to this H.264 MP4 (yuv420p, plays in browsers)")
+    g.add_argument("--camera", metavar="NAME",
+                   help="a camera of the scene (dyno: front_quarter, wheel_closeup, top, side, rear_quarter, chase), "
+                        "or orbit (free camera slowly circling the van) or track (free camera following the "
+                        "chassis); default orbit")
+    g.add_argument("--size", metavar="WxH", type=_size,
+                   help=f"frame size in pixels, even, at most the scene's off-screen buffer; default {_SIZE_DEFAULT}")
+    g.add_argument("--fps", type=_float("--fps"), metavar="N", help="frames per second of the video; default 30")
+    g.add_argument("--speedup", type=_speedup, metavar="K",
+                   help="time-lapse: K seconds of cycle per second of video; default auto = the smallest of 1, 2, "
+                        "3, 4, 5, 6, 8, 10, 12, 15, 20, ... that keeps the video <= 2 min (NEDC: 10, WLTC: 15)")
+    g.add_argument("--start", type=_float("--start"), metavar="S",
+                   help="first second of the cycle to show; default the start of the run")
+    g.add_argument("--end", type=_float("--end"), metavar="S",
+                   help="last second of the cycle (not included); default the end of the run")
+    g.add_argument("--quality", choices=_QUALITIES,
+                   help="draft: no anti-aliasing, no shadows (~2x faster); final: 2x MSAA and shadows; "
+                        "default final")
+    g.add_argument("--no-overlay", dest="overlay", action="store_false", default=True,
+                   help="leave out the data panels (speed trace, efficiency map, state)")
+    g.add_argument("--spin", choices=("realtime", "cycle"),
+                   help="realtime (default): in a time-lapse, wheels and rollers turn at their real speed "
+                        "(angles / speedup) instead of flickering; cycle: their true angles")
+
+
+def _scene_info(scene_path: str | Path) -> tuple[list[str], int, int]:
+    """(camera names incl. the free ones, off-screen width, height) of a scene, without compiling it."""
+    from twin import render
+
+    path = Path(scene_path)
+    if not path.is_file():
+        raise TwinInputError(f"scene file '{scene_path}' does not exist")
+    try:
+        spec = render.mujoco.MjSpec.from_file(str(path))
+    except ValueError as exc:
+        raise TwinInputError(f"scene '{path.name}' is not valid MJCF: {render._first_line(exc)}") from None  # noqa: SLF001
+    names = [c.name for c in spec.cameras if c.name] + list(render.FREE_CAMERAS)
+    glob = spec.visual.global_
+    return names, int(glob.offwidth), int(glob.offheight)
+
+
+def _settings(args: argparse.Namespace, scene_path: str | Path, run_start_s: float | None = None,
+              run_end_s: float | None = None):  # noqa: ANN202 - twin.render.VideoSettings
+    """Validated `VideoSettings` from the parsed options (TwinInputError on any bad value)."""
+    from twin import render
+    from twin.io import check_writable_file
+
+    fps = render.DEFAULT_FPS if getattr(args, "fps", None) is None else float(args.fps)
+    if not (math.isfinite(fps) and fps > 0):
+        raise TwinInputError(f"--fps must be a positive number, got {fps:g}")
+    speedup = getattr(args, "speedup", None)
+    if speedup is not None and not (math.isfinite(speedup) and speedup > 0):
+        raise TwinInputError(f"--speedup must be a positive number (or auto), got {speedup:g}")
+    start, end = getattr(args, "start", None), getattr(args, "end", None)
+    for flag, value in (("--start", start), ("--end", end)):
+        if value is not None and not math.isfinite(value):
+            raise TwinInputError(f"{flag} must be a finite number of seconds, got {value:g}")
+    if start is not None and end is not None and start >= end:
+        raise TwinInputError(f"--start {start:g} s must be before --end {end:g} s")
+    if run_end_s is not None:
+        lo = run_start_s if run_start_s is not None else 0.0
+        if start is not None and not lo - 1e-9 <= start < run_end_s:
+            raise TwinInputError(f"--start {start:g} s is outside the cycle ({lo:g} .. {run_end_s:g} s)")
+        if end is not None and end > run_end_s + 1e-6:
+            raise TwinInputError(f"--end {end:g} s is past the end of the cycle ({run_end_s:g} s)")
+        if end is not None and end <= lo:
+            raise TwinInputError(f"--end {end:g} s is before the start of the cycle ({lo:g} s)")
+    video = Path(args.video)
+    check_writable_file(video, force=True)
+    if video.suffix.lower() != ".mp4":
+        raise TwinInputError(f"--video '{video}' must end in .mp4 (the video is H.264 in an MP4 file)")
+    cameras, buf_w, buf_h = _scene_info(scene_path)
+    camera = getattr(args, "camera", None) or render.DEFAULT_CAMERA
+    if camera not in cameras:
+        raise TwinInputError(f"unknown camera '{camera}'; valid cameras: {', '.join(cameras)}")
+    width, height = getattr(args, "size", None) or render.DEFAULT_SIZE
+    render._check_size_against(width, height, buf_w, buf_h)  # noqa: SLF001
+    return render.VideoSettings(camera=camera, width=width, height=height, fps=fps, speedup=speedup, start_s=start,
+                                end_s=end, quality=getattr(args, "quality", None) or "final",
+                                overlay=getattr(args, "overlay", True), spin=getattr(args, "spin", None) or "realtime")
+
+
+def check_video_args(args: argparse.Namespace, scene_path: str | Path):  # noqa: ANN201 - VideoSettings | None
+    """Validate the video options of `twin run` before anything is simulated.
+
+    Checks the model (the forward model is needed), the output path (.mp4, writable folder), fps,
+    speedup, start/end (against the cycle's duration when `args.cycle` names one), the camera
+    and the frame size against the scene, and that an OpenGL context can be made.
+
+    Returns:
+        The validated `twin.render.VideoSettings`, or None when --video was not given.
+
+    Raises:
+        TwinInputError: one line naming the bad option and what is allowed.
+    """
+    if not getattr(args, "video", None):
+        return None
+    model = getattr(args, "model", "forward")
+    if model == "backward":
+        raise TwinInputError("--video needs the forward model (MuJoCo trajectory); --model backward has none "
+                             "(use --model forward or both)")
+    run_start = run_end = None
+    cycle_name = getattr(args, "cycle", None)
+    if cycle_name:
+        from twin.cycles import load_cycle
+
+        cyc = load_cycle(cycle_name)
+        run_start, run_end = float(cyc.time_s[0]), float(cyc.time_s[0] + cyc.duration_s)
+    settings = _settings(args, scene_path, run_start, run_end)
+    from twin import render
+
+    render.require_gl()
+    return settings
+
+
+def _progress() -> bool:
+    try:
+        return sys.stderr.isatty()
+    except (AttributeError, ValueError):
+        return False
+
+
+def render_run_result(args: argparse.Namespace, result: Any, params: Any, scene_path: str | Path):  # noqa: ANN201
+    """Render the forward run `twin run` has just simulated to args.video (no-op without --video).
+
+    Args:
+        args: the parsed `twin run` options (with the video options of `add_video_args`).
+        result: the forward model's `RunResult` (with its trajectory).
+        params: the parameters of the run.
+        scene_path: the scene the run used.
+
+    Returns:
+        The `twin.render.VideoReport`, or None when --video was not given.
+
+    Raises:
+        TwinInputError: bad options, a result without trajectory, no OpenGL context.
+    """
+    if not getattr(args, "video", None):
+        return None
+    from twin import render
+
+    record = render.RunRecord.from_result(result, params)
+    settings = _settings(args, scene_path, record.start_s, record.end_s)
+    return _render(args.video, scene_path, params, record, settings)
+
+
+def _render(video: str | Path, scene_path: str | Path, params: Any, record: Any, settings: Any):  # noqa: ANN202
+    from twin import render
+
+    try:
+        return render.render_video(video, scene_path, params, record, settings, progress=_progress())
+    except RuntimeError as exc:  # ffmpeg failed (disk full, killed)
+        raise TwinInputError(f"writing '{video}' failed: {render._first_line(exc)}") from None  # noqa: SLF001
+
+
+# ----------------------------------------------------------------------------------------------- twin render
+
+
+def _find_trajectory(run_dir: Path) -> Path:
+    direct = run_dir / "trajectory.npz"
+    if direct.is_file():
+        return direct
+    nested = run_dir / "forward" / "trajectory.npz"
+    if nested.is_file():  # `twin run --model both --out DIR` puts each model in its own folder
+        return nested
+    raise TwinInputError(f"'{run_dir}' has no trajectory.npz: save a run with `twin run SCENE --cycle NAME --out "
+                         f"{run_dir}` (forward model) first")
+
+
+def _read_summary(folder: Path) -> dict[str, Any]:
+    path = folder / "summary.json"
+    if not path.is_file():
+        return {}
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise TwinInputError(f"'{path}' is not readable JSON ({exc})") from None
+    return data if isinstance(data, dict) else {}
+
+
+def _load_run_params(folder: Path):  # noqa: ANN202 - VehicleParams
+    """The run's effective parameters (params.yaml); the motor map comes from the checkout when the
+    folder has no copy (params.yaml names it relative to the original parameter file)."""
+    from twin.config import default_params_path, params_from_mapping, read_yaml
+
+    path = folder / "params.yaml"
+    if not path.is_file():
+        raise TwinInputError(f"'{folder}' has no params.yaml (the parameters of the run); it is written by "
+                             "`twin run ... --out`")
+    raw = read_yaml(path)
+    params = params_from_mapping(raw, base_dir=folder.resolve())
+    if not params.motor_map_path.is_file():
+        params = params_from_mapping(raw, base_dir=default_params_path().resolve().parent)
+    return params
+
+
+def _resolve_scene(recorded: str | None, folder: Path) -> Path:
+    if not recorded:
+        raise TwinInputError(f"'{folder}/summary.json' records no scene; pass --scene")
+    cand = Path(recorded)
+    roots = [Path.cwd(), folder, Path(__file__).resolve().parents[1]]
+    for base in ([Path()] if cand.is_absolute() else roots):
+        p = cand if cand.is_absolute() else base / cand
+        if p.is_file():
+            return p
+    raise TwinInputError(f"scene '{recorded}' recorded in '{folder}/summary.json' was not found; pass --scene")
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    """`twin render RUN_DIR`: render a saved forward run to an MP4 without simulating again."""
+    run_dir = Path(args.run_dir)
+    if not run_dir.is_dir():
+        raise TwinInputError(f"run folder '{run_dir}' does not exist")
+    traj = _find_trajectory(run_dir)
+    folder = traj.parent
+    summary = _read_summary(folder)
+    if summary.get("model") not in (None, "forward"):
+        raise TwinInputError(f"'{folder}' holds a {summary['model']} run; a video needs the forward model")
+    scene = Path(args.scene) if getattr(args, "scene", None) else _resolve_scene(summary.get("scene"), folder)
+    if getattr(args, "video", None) is None:
+        args.video = str(run_dir / "video.mp4")
+    params = _load_run_params(folder)
+    from twin import render
+
+    record = render.RunRecord.from_npz(traj, summary, vehicle=params.name)
+    settings = _settings(args, scene, record.start_s, record.end_s)
+    render.require_gl()
+    _render(args.video, scene, params, record, settings)
+    return 0
+
+
+def register(subparsers: Any, common: Callable[[argparse.ArgumentParser], None] | None = None) -> argparse.ArgumentParser:
+    """Add the `render` sub-command (its handler, `cmd_render`, returns an exit code).
+
+    Args:
+        subparsers: the object returned by `ArgumentParser.add_subparsers`.
+        common: the function that adds the vehicle-parameter options to the other commands; not
+            applied here, on purpose: a re-render uses the parameters saved with the run.
+
+    Returns:
+        The sub-command's parser.
+    """
+    del common
+    p = subparsers.add_parser(
+        "render", help="render a saved forward run (twin run ... --out DIR) as an MP4 video",
+        description="Render a forward run saved with `twin run ... --out RUN_DIR` (trajectory.npz, params.yaml, "
+                    "summary.json) to an H.264 MP4 without simulating again.",
+        epilog="examples: twin render runs/nedc --video nedc.mp4\n"
+               "          twin render runs/nedc --video eudc.mp4 --start 780 --camera wheel_closeup --speedup 4\n"
+               "          twin render runs/nedc --video quick.mp4 --size 640x360 --quality draft",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("run_dir", metavar="RUN_DIR", help="results folder of a forward run")
+    p.add_argument("--scene", metavar="MJCF", help="scene to render in (default: the one recorded in summary.json)")
+    add_video_args(p, video_help="the MP4 to write (default RUN_DIR/video.mp4)")
+    p.set_defaults(func=cmd_render)
+    return p
