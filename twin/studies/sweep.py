@@ -150,7 +150,8 @@ def csv_rows(result: dict[str, Any]) -> list[dict[str, Any]]:
 
 
 def figure(result: dict[str, Any], marks: Sequence[float] = (4.3, 3.54)):  # noqa: ANN201
-    """Fig. 7: consumption against final ratio per cycle; hollow markers where the van cannot follow."""
+    """Fig. 7: consumption against final ratio per cycle; hollow markers where the van cannot follow the whole
+    trace, crosses where it also drives the cycle more slowly than the best ratio (its top speed is lower)."""
     from twin.plots import label
 
     fig, (ax,) = new_figure(height_in=4.2)
@@ -159,15 +160,20 @@ def figure(result: dict[str, Any], marks: Sequence[float] = (4.3, 3.54)):  # noq
         fr = np.array([p["fr"] for p in c["points"]])
         cons = np.array([p["consumption_wh_per_km"] for p in c["points"]])
         ok = np.array([p["feasible"] for p in c["points"]])
+        deficit = np.array([p.get("distance_deficit_m", 0.0) for p in c["points"]])
+        slower = deficit > deficit.min() + CLOSEST_DISTANCE_TOL_M
         ax.plot(fr, cons, color=color, lw=1.0, label=name)
         ax.plot(fr[ok], cons[ok], "o", color=color, ms=4)
-        ax.plot(fr[~ok], cons[~ok], "o", mfc="none", color=color, ms=4)
+        ax.plot(fr[~ok & ~slower], cons[~ok & ~slower], "o", mfc="none", color=color, ms=4)
+        ax.plot(fr[slower], cons[slower], "x", color=color, ms=5)
         if c["optimum_fr"] is not None:
             ax.plot([c["optimum_fr"]], [c["optimum_consumption_wh_per_km"]], "*", color=color, ms=12)
     for x in marks:
         ax.axvline(x, color="0.5", lw=0.6, ls="--")
     ax.plot([], [], "o", color="0.3", ms=4, label="follows the trace")
-    ax.plot([], [], "o", mfc="none", color="0.3", ms=4, label="cannot follow (capped torque)")
+    ax.plot([], [], "o", mfc="none", color="0.3", ms=4, label="off the trace where the motor is short")
+    ax.plot([], [], "x", color="0.3", ms=5, label="drives the cycle slower (top speed)")
+    ax.plot([], [], "*", color="0.3", ms=10, label="optimum")
     ax.set_xlabel(label("Final ratio", "-"))
     ax.set_ylabel(label("Net battery consumption", "Wh/km"))
     ax.set_title(f"Consumption against final ratio ({result['model']} model)")
