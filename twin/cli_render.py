@@ -27,6 +27,11 @@ _SIZE_DEFAULT = "1280x720"  # twin.render.DEFAULT_SIZE (kept literal: building t
 _QUALITIES = ("draft", "final")
 
 
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0].strip() if text else type(exc).__name__
+
+
 def _float(flag: str) -> Callable[[str], float]:
     def parse(text: str) -> float:
         try:
@@ -98,7 +103,7 @@ def _scene_info(scene_path: str | Path) -> tuple[list[str], int, int]:
     try:
         spec = render.mujoco.MjSpec.from_file(str(path))
     except ValueError as exc:
-        raise TwinInputError(f"scene '{path.name}' is not valid MJCF: {render._first_line(exc)}") from None  # noqa: SLF001
+        raise TwinInputError(f"scene '{path.name}' is not valid MJCF: {_first_line(exc)}") from None
     names = [c.name for c in spec.cameras if c.name] + list(render.FREE_CAMERAS)
     glob = spec.visual.global_
     return names, int(glob.offwidth), int(glob.offheight)
@@ -139,7 +144,7 @@ def _settings(args: argparse.Namespace, scene_path: str | Path, run_start_s: flo
     if camera not in cameras:
         raise TwinInputError(f"unknown camera '{camera}'; valid cameras: {', '.join(cameras)}")
     width, height = getattr(args, "size", None) or render.DEFAULT_SIZE
-    render._check_size_against(width, height, buf_w, buf_h)  # noqa: SLF001
+    render.check_frame_size(width, height, buf_w, buf_h)
     return render.VideoSettings(camera=camera, width=width, height=height, fps=fps, speedup=speedup, start_s=start,
                                 end_s=end, quality=getattr(args, "quality", None) or "final",
                                 overlay=getattr(args, "overlay", True), spin=getattr(args, "spin", None) or "realtime")
@@ -214,8 +219,8 @@ def _render(video: str | Path, scene_path: str | Path, params: Any, record: Any,
 
     try:
         return render.render_video(video, scene_path, params, record, settings, progress=_progress())
-    except RuntimeError as exc:  # ffmpeg failed (disk full, killed)
-        raise TwinInputError(f"writing '{video}' failed: {render._first_line(exc)}") from None  # noqa: SLF001
+    except render.EncoderError as exc:  # ffmpeg failed (disk full, killed)
+        raise TwinInputError(f"writing '{video}' failed: {_first_line(exc)}") from None
 
 
 # ----------------------------------------------------------------------------------------------- twin render

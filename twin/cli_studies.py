@@ -6,18 +6,17 @@ input and every output path first (so bad input writes nothing), run the study
 (`twin.studies.*`), print a table or one JSON object, write the files. Every expected error is a
 `TwinInputError`: one line on stderr, exit code 2.
 
-`main_studies(argv)` builds a stand-alone parser with these commands only (for tests and scripts).
+`twin.cli.main` registers them; there is no second entry point.
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from twin.errors import SimulationError, TwinInputError
+from twin.errors import TwinInputError
 
 DEFAULT_SWEEP_FR = "3.0:5.0:0.05"
 DEFAULT_PAIR_FR = "4.3,3.54"
@@ -378,39 +377,3 @@ def register(subparsers: Any, common: Callable[[argparse.ArgumentParser], None])
     p.add_argument("--seed", type=_int_at_least(0, "--seed"), default=1, help="seed of the grade profiles")
     p.add_argument("--gears", metavar="STRATEGY", default=None, help="gear strategy (default: the parameter file's)")
     p.set_defaults(func=cmd_report)
-
-
-def build_parser() -> argparse.ArgumentParser:
-    """A `twin` parser with the study commands only."""
-    from twin import __version__
-    from twin.cli import _common, _Parser
-
-    parser = _Parser(prog="twin", description="GMTA-E1 twin: studies.")
-    parser.add_argument("--version", action="version", version=f"twin {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    register(sub, _common)
-    return parser
-
-
-def main_studies(argv: list[str] | None = None) -> int:
-    """Parse and dispatch like `twin.cli.main` (TwinInputError: one line, exit 2)."""
-    try:
-        parser = build_parser()
-        args = parser.parse_args(argv)
-        if not getattr(args, "func", None):
-            parser.print_help()
-            return 2
-        return int(args.func(args) or 0)
-    except TwinInputError as exc:
-        print(f"twin: error: {exc}", file=sys.stderr)
-        return 2
-    except SimulationError as exc:
-        print(f"twin: simulation failed: {exc}", file=sys.stderr)
-        return 3
-    except KeyboardInterrupt:
-        print("twin: interrupted", file=sys.stderr)
-        return 130
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main_studies())

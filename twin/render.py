@@ -148,6 +148,7 @@ __all__ = [
     "DEFAULT_CAMERA",
     "DEFAULT_FPS",
     "DEFAULT_SIZE",
+    "EncoderError",
     "FREE_CAMERAS",
     "GL_CHOICE",
     "MAX_AUTO_VIDEO_S",
@@ -160,6 +161,8 @@ __all__ = [
     "VideoSettings",
     "auto_speedup",
     "camera_names",
+    "check_frame_size",
+    "check_size",
     "frame_count",
     "frame_times_s",
     "gl_status",
@@ -580,11 +583,11 @@ class SceneRenderer:
 
 def check_size(model: mujoco.MjModel, width: int, height: int) -> None:
     """Raise a TwinInputError unless width x height fits the scene's off-screen buffer and is even."""
-    bw, bh = int(model.vis.global_.offwidth), int(model.vis.global_.offheight)
-    _check_size_against(width, height, bw, bh)
+    check_frame_size(width, height, int(model.vis.global_.offwidth), int(model.vis.global_.offheight))
 
 
-def _check_size_against(width: int, height: int, buffer_w: int, buffer_h: int) -> None:
+def check_frame_size(width: int, height: int, buffer_w: int, buffer_h: int) -> None:
+    """Raise a TwinInputError unless width x height fits a buffer_w x buffer_h off-screen buffer and is even."""
     if width > buffer_w or height > buffer_h:
         raise TwinInputError(f"--size {width}x{height} is larger than the scene's off-screen buffer "
                              f"{buffer_w}x{buffer_h} (<visual><global offwidth=... offheight=.../>)")
@@ -708,7 +711,7 @@ def _overlay_for(record: RunRecord, params, width: int, height: int, times: np.n
         m = params.motor
         limits = MotorLimits(m.peak_torque_nm, m.peak_power_w, m.max_speed_rad_s, m.regen_peak_torque_nm,
                              m.regen_peak_power_w)
-    parts = [record.vehicle or "", record.cycle.upper()]
+    parts = [record.vehicle.upper().replace("_", "-"), record.cycle.upper()]
     if record.final_ratio is not None:
         parts.append(f"final drive {float(record.final_ratio):g}")
     parts.append("forward model")
@@ -830,6 +833,10 @@ def _estimate_s(sr: SceneRenderer, overlay, qpos: np.ndarray, times: np.ndarray,
     return n * (t_r / k + 0.5 * (t_o / k + encode_s))
 
 
+class EncoderError(RuntimeError):
+    """ffmpeg failed while writing the video (its last message is in the text)."""
+
+
 class _FFmpeg:
     """H.264 encoder: raw RGB frames piped into imageio-ffmpeg's bundled ffmpeg."""
 
@@ -860,7 +867,7 @@ class _FFmpeg:
             self.close()  # raises with ffmpeg's message
 
     def close(self) -> None:
-        """Finish the file; raises RuntimeError with ffmpeg's stderr when it failed."""
+        """Finish the file; raises EncoderError with ffmpeg's last message when it failed."""
         p = self._proc
         if p.stdin and not p.stdin.closed:
             with contextlib.suppress(OSError):
@@ -870,7 +877,7 @@ class _FFmpeg:
             self._err.seek(0)
             text = self._err.read().decode(errors="replace").strip().splitlines()
             self._err.close()
-            raise RuntimeError(f"ffmpeg failed (exit {rc}): {text[-1] if text else 'no message'}")
+            raise EncoderError(f"ffmpeg failed (exit {rc}): {text[-1] if text else 'no message'}")
         self._err.close()
 
     def kill(self) -> None:

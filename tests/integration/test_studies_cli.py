@@ -6,11 +6,11 @@ import json
 
 import pytest
 
-from twin.cli_studies import main_studies
+from twin.cli import main
 
 
 def run_cli(capsys, *argv):
-    code = main_studies(list(argv))
+    code = main(list(argv))
     out, err = capsys.readouterr()
     return code, out, err
 
