@@ -219,11 +219,14 @@ def select_gears(c: Components, strategy: str, time_s: np.ndarray, dt_s: np.ndar
         per = powertrain_point(c, v[None], a[None], wheel_torque_nm[None], np.broadcast_to(ratios, (n,) + shape))
         feasible = (per["shortfall_torque_nm"] <= SHORTFALL_TOL_NM) & ~per["overspeed"]
         shortfall_w = np.maximum(per["shortfall_torque_nm"], 0.0) * (v / c.params.vehicle.wheel_radius_m)[None]
-        flat = (n, -1)
-        sel = gearlib.optimal_gears(np.broadcast_to(per["motor_power_elec_w"], (n,) + shape).reshape(flat),
-                                    feasible.reshape(flat),
-                                    shortfall_w_by_gear=np.broadcast_to(shortfall_w, (n,) + shape).reshape(flat))
-        sel = np.asarray(sel, dtype=int).reshape(shape)
+        # the same dwell and saving margin as the forward model's OptimalShifter (one row at a time:
+        # the hold carries along the trace, not across final ratios)
+        hold = int(round(c.params.gears.min_dwell_s / float(np.median(dt_s))))
+        power = np.broadcast_to(per["motor_power_elec_w"], (n,) + shape)
+        short = np.broadcast_to(shortfall_w, (n,) + shape)
+        sel = np.stack([gearlib.optimal_gears(power[:, k], feasible[:, k], shortfall_w_by_gear=short[:, k],
+                                              hold_samples=hold, margin_w=gearlib.OPTIMAL_MARGIN_W)
+                        for k in range(shape[0])])
     else:  # parse_strategy guarantees one of the above
         raise TwinInputError(f"unknown gear strategy {strategy!r}")
     sel = _nearest_feasible(np.asarray(sel, dtype=int), np.broadcast_to(feasible, (n,) + shape))

@@ -491,6 +491,10 @@ def _best_gears(power_w: np.ndarray, feasible: np.ndarray, shortfall_w: np.ndarr
     return n_gears - np.argmin(key[::-1], axis=0)
 
 
+OPTIMAL_MARGIN_W = 100.0
+"""Battery-power saving (W) needed to leave a feasible gear for a better one (both models)."""
+
+
 def optimal_gears(
     battery_power_w_by_gear: ArrayLike,
     feasible_by_gear: ArrayLike,
@@ -582,7 +586,7 @@ class OptimalShifter:
 
     _EPS_S = 1e-9  # absorbs round-off from summing dt_s
 
-    def __init__(self, dwell_s: float = 2.0, margin_w: float = 100.0) -> None:
+    def __init__(self, dwell_s: float = 2.0, margin_w: float = OPTIMAL_MARGIN_W) -> None:
         if not (math.isfinite(dwell_s) and dwell_s >= 0.0):
             raise TwinInputError(f"OptimalShifter.dwell_s must be finite and >= 0, got {dwell_s!r}")
         if not (math.isfinite(margin_w) and margin_w >= 0.0):
