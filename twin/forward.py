@@ -254,8 +254,8 @@ def run_forward(params: VehicleParams, cycle: Cycle, scene: str | Path = "scenes
                 t_m = max(t_w_regen * eta / i_tot, -t_lo)
                 # battery charge acceptance: no charging at soc_max, and within the charge limits
                 p_chg_max = _charge_power_limit_w(bstate, bpar, blim, soc_max_it)
-                p_e_est = t_m * wm + loss_at(wm, t_m)
-                if p_e_est < -p_chg_max:
+                # (losses only make the electrical power larger: check them only if the shaft power exceeds the limit)
+                if t_m * wm < -p_chg_max and t_m * wm + loss_at(wm, t_m) < -p_chg_max:
                     # scale the regenerative torque back so that the electrical power fits
                     t_m = _regen_torque_for_power(-p_chg_max, wm, t_m, loss_at)
                 t_w_mot = t_m * i_tot / eta
@@ -307,9 +307,7 @@ def run_forward(params: VehicleParams, cycle: Cycle, scene: str | Path = "scenes
         lg_ped[k] = pedal
         lg_wm[k] = wm_avg
         lg_tm[k] = t_m
-        lg_pm[k] = p_mech
         lg_lm[k] = p_loss
-        lg_pe[k] = p_e
         lg_dl[k] = w_loss / dt_c
         lg_fb[k] = w_brk / dt_c + refused_w
         lg_rl[k] = w_road / dt_c
@@ -333,6 +331,8 @@ def run_forward(params: VehicleParams, cycle: Cycle, scene: str | Path = "scenes
     if traj is not None:
         traj[n] = sim.data.qpos
     ke1 = sim.kinetic_energy_j()
+    log["motor_power_mech_w"] = log["motor_torque_nm"] * log["motor_speed_rad_s"]  # = torque x angle step / dt
+    log["motor_power_elec_w"] = log["motor_power_mech_w"] + log["motor_loss_w"]
     # power through the tyres into the roller (dyno) or the road: road load + the change of kinetic
     # energy of what the rollers simulate (translating van + front wheels), per control step
     m_trans = p.vehicle.mass_kg + 2.0 * c.inertias.wheel_each_kg_m2 / (r_w * r_w)

@@ -103,6 +103,13 @@ def torque_limit_nm(
     """
     if taper_rad_s is None:
         taper_rad_s = DEFAULT_TAPER_FRACTION * max_speed_rad_s
+    if isinstance(speed_rad_s, float) and peak_torque_nm > 0.0 and peak_power_w > 0.0 and taper_rad_s > 0.0:
+        # scalar fast path (np.float64 included) for the time-stepping model: the same equation
+        w = abs(speed_rad_s)
+        if w <= max_speed_rad_s:
+            return peak_torque_nm if w * peak_torque_nm <= peak_power_w else peak_power_w / w
+        at_max = min(peak_torque_nm, peak_power_w / max_speed_rad_s)
+        return at_max * min(1.0, max(0.0, 1.0 - (w - max_speed_rad_s) / taper_rad_s))
     for name, value in (
         ("peak_torque_nm", peak_torque_nm),
         ("peak_power_w", peak_power_w),
@@ -111,13 +118,6 @@ def torque_limit_nm(
     ):
         if not (math.isfinite(value) and value > 0.0):
             raise ValueError(f"torque_limit_nm: {name} must be positive and finite, got {value!r}")
-
-    if isinstance(speed_rad_s, float):  # scalar fast path (np.float64 included) for the time-stepping model: same equation
-        w = abs(speed_rad_s)
-        if w <= max_speed_rad_s:
-            return peak_torque_nm if w * peak_torque_nm <= peak_power_w else peak_power_w / w
-        at_max = min(peak_torque_nm, peak_power_w / max_speed_rad_s)
-        return at_max * min(1.0, max(0.0, 1.0 - (w - max_speed_rad_s) / taper_rad_s))
 
     w = np.abs(np.asarray(speed_rad_s, dtype=float))
     # min(T_peak, P_peak / w) with w clamped to [w_base, w_max] (below the base speed the torque
@@ -669,8 +669,13 @@ class MotorMap:
         tq = torque_nm
         if w < 0.0:
             w, tq = -w, -tq
-        i = _scalar_bracket(s, w)
-        j = _scalar_bracket(t, tq)
+        ds, dtq = self._scalar_steps
+        if ds is not None and dtq is not None:  # uniform grid: the cell by arithmetic
+            i = min(max(int((w - s[0]) / ds), 0), len(s) - 2)
+            j = min(max(int((tq - t[0]) / dtq), 0), len(t) - 2)
+        else:
+            i = _scalar_bracket(s, w)
+            j = _scalar_bracket(t, tq)
         wc = min(max(w, s[0]), s[-1])
         tc = min(max(tq, t[0]), t[-1])
         u = (wc - s[i]) / (s[i + 1] - s[i])
@@ -684,6 +689,14 @@ class MotorMap:
         if cached is None:
             cached = (self.speed_rad_s.tolist(), self.torque_nm.tolist())
             object.__setattr__(self, "_sg", cached)
+        return cached
+
+    @property
+    def _scalar_steps(self) -> tuple[float | None, float | None]:
+        cached = self.__dict__.get("_ss")
+        if cached is None:
+            cached = (_uniform_step(self.speed_rad_s), _uniform_step(self.torque_nm))
+            object.__setattr__(self, "_ss", cached)
         return cached
 
     @property
