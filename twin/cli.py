@@ -72,10 +72,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     from twin.cycles import load_cycle
     from twin.io import prepare_out_dir, to_json
 
+    from twin import cli_render
+
     scene = _check_scene(args.scene)
     params = load_params_for(args, args.scene)
     cycle = load_cycle(args.cycle)
     out = prepare_out_dir(args.out) if args.out else None
+    cli_render.check_video_args(args, scene)  # before any simulation: bad video options write nothing
     results = api.run(scene, cycle, params, model=args.model, gear_strategy=args.gears, progress=args.progress)
     summaries = [r.summary for r in results]
     if args.json:
@@ -93,6 +96,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         api.write_results(out, results, params)
         if not args.json:
             print(f"results written to {out}/")
+    if getattr(args, "video", None):
+        fwd = next(r for r in results if r.summary["model"] == "forward")
+        cli_render.render_run_result(args, fwd, params, scene)
     return 0
 
 
@@ -195,7 +201,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gears", metavar="STRATEGY", default=None,
                    help="gear strategy: auto, nedc, schedule, optimal or fixed:N (default: the parameter file's)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
-    p.add_argument("--out", metavar="DIR", help="write timeseries.csv, summary.json, params.yaml and plots here")
+    p.add_argument("--out", metavar="DIR", help="write timeseries.csv, summary.json, params.yaml, plots and "
+                   "(forward) trajectory.npz here")
+    from twin import cli_render
+
+    cli_render.add_video_args(p)
     _common(p)
     p.set_defaults(func=cmd_run)
 
@@ -226,6 +236,7 @@ def build_parser() -> argparse.ArgumentParser:
     from twin import cli_studies
 
     cli_studies.register(sub, _common)
+    cli_render.register(sub, _common)
     return parser
 
 
