@@ -74,9 +74,9 @@
            diffuse="0.3 0.29 0.27" specular="0 0 0"/>
 
     <!-- side, rear_quarter and chase come with the van (models/van/van.xml); the dyno adds fixed views -->
-    <camera name="front_quarter" pos="6.2 -3.6 1.9" xyaxes="0.6 0.8 0 -0.1569 0.1177 0.9806"/>
+    <camera name="front_quarter" pos="7.0 -5.2 1.6" xyaxes="0.687 0.7266 0 -0.0858 0.0811 0.993"/>
     <camera name="wheel_closeup" pos="0.9 -2.3 0.85" xyaxes="0.8575 0.5145 0 -0.214 0.3566 0.9094"/>
-    <camera name="top" pos="1.3 0 10" xyaxes="1 0 0 0 1 0"/>
+    <camera name="top" pos="1.3 0 6.5" xyaxes="1 0 0 0 1 0"/>
 
     <!-- test cell: floor deck with the roller pit (opening x +-0.45 m, y +-1.7 m), walls, straps -->
     <body name="test_cell" childclass="cell">

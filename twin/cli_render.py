@@ -52,7 +52,8 @@ def _size(text: str) -> tuple[int, int]:
     try:
         w, h = (int(p) for p in parts)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"--size expects WIDTHxHEIGHT in pixels, e.g. 1280x720, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"--size expects WIDTHxHEIGHT in pixels, e.g. 1280x720, "
+                                         f"got {text!r}") from None
     return w, h
 
 
@@ -84,13 +85,13 @@ def add_video_args(parser: argparse.ArgumentParser, video_help: str | None = Non
     g.add_argument("--end", type=_float("--end"), metavar="S",
                    help="last second of the cycle (not included); default the end of the run")
     g.add_argument("--quality", choices=_QUALITIES,
-                   help="draft: no anti-aliasing, no shadows (~2x faster); final: 2x MSAA and shadows; "
-                        "default final")
+                   help="draft (default): no anti-aliasing, no shadows, a whole NEDC at 1280x720 in ~2 min on "
+                        "2 CPU cores; final: 2x MSAA and shadows, ~4x slower with software OpenGL")
     g.add_argument("--no-overlay", dest="overlay", action="store_false", default=True,
                    help="leave out the data panels (speed trace, efficiency map, state)")
     g.add_argument("--spin", choices=("realtime", "cycle"),
-                   help="realtime (default): in a time-lapse, wheels and rollers turn at their real speed "
-                        "(angles / speedup) instead of flickering; cycle: their true angles")
+                   help="realtime (default): in a time-lapse (speedup > 1), wheels and rollers turn at their "
+                        "real speed (angles / speedup) instead of flickering; cycle: their true angles")
 
 
 def _scene_info(scene_path: str | Path) -> tuple[list[str], int, int]:
@@ -146,7 +147,7 @@ def _settings(args: argparse.Namespace, scene_path: str | Path, run_start_s: flo
     width, height = getattr(args, "size", None) or render.DEFAULT_SIZE
     render.check_frame_size(width, height, buf_w, buf_h)
     return render.VideoSettings(camera=camera, width=width, height=height, fps=fps, speedup=speedup, start_s=start,
-                                end_s=end, quality=getattr(args, "quality", None) or "final",
+                                end_s=end, quality=getattr(args, "quality", None) or "draft",
                                 overlay=getattr(args, "overlay", True), spin=getattr(args, "spin", None) or "realtime")
 
 
@@ -299,7 +300,8 @@ def cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
-def register(subparsers: Any, common: Callable[[argparse.ArgumentParser], None] | None = None) -> argparse.ArgumentParser:
+def register(subparsers: Any,
+             common: Callable[[argparse.ArgumentParser], None] | None = None) -> argparse.ArgumentParser:
     """Add the `render` sub-command (its handler, `cmd_render`, returns an exit code).
 
     Args:

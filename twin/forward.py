@@ -343,6 +343,9 @@ def run_forward(params: VehicleParams, cycle: Cycle, scene: str | Path = "scenes
     series: dict[str, np.ndarray] = {"time_s": t_abs, "speed_ref_mps": v_ref}
     series.update(log)
     series["gear"] = gear_log.astype(int)
+    if any(cycle.phase):  # the cycle phase of each control step (the label of the sample at or before it)
+        idx = np.clip(np.searchsorted(cycle.time_s, t_abs, side="right") - 1, 0, len(cycle.phase) - 1)
+        series["phase"] = np.asarray(cycle.phase, dtype=object)[idx]
     series["shifting"] = shifting_log
     series["speed_kph"] = series["speed_mps"] * MPS_TO_KPH
     summary = _summary(p, c, cycle, strategy, series, sums, ke0, ke1, e_sync, full_pedal, dt_c)
@@ -418,6 +421,8 @@ def _save_trajectory(path: Path, traj: dict[str, np.ndarray], series: dict[str, 
 
     keep = {k: series[k] for k in ("time_s", "speed_ref_mps", "speed_mps", "gear", "motor_speed_rad_s",
                                    "motor_torque_nm", "battery_soc", "battery_internal_power_w")}
+    if "phase" in series:
+        keep["phase"] = np.asarray(series["phase"], dtype=str)
 
     def write(tmp: str) -> None:
         with open(tmp, "wb") as fh:

@@ -56,6 +56,7 @@ TRAIL_FRAMES = 14
 
 BAND_KMH = 2.0
 BAND_WINDOW_S = 1.0
+_OUTSIDE_TOL_KMH = 0.01  # solver noise at standstill is not an excursion
 DV_RANGE_KMH = 5.0
 """Half-range of the speed-error gauge next to the speed plot."""
 
@@ -269,6 +270,21 @@ def _rgba(canvas) -> np.ndarray:  # noqa: ANN001
     return np.array(canvas.buffer_rgba(), dtype=np.uint8, copy=True)
 
 
+def _fit(text, canvas, max_px: float, min_pt: float = 5.0) -> None:  # noqa: ANN001 - Text, canvas
+    """Shrink a matplotlib text until it is at most max_px wide (then cut it with an ellipsis)."""
+    renderer = canvas.get_renderer()
+    for _ in range(12):
+        if text.get_window_extent(renderer=renderer).width <= max_px:
+            return
+        if text.get_fontsize() * 0.92 < min_pt:
+            break
+        text.set_fontsize(text.get_fontsize() * 0.92)
+    s = text.get_text()
+    while len(s) > 1 and text.get_window_extent(renderer=renderer).width > max_px:
+        s = s[:-1]
+        text.set_text(s.rstrip() + "…")
+
+
 def _axes_px(fig, x0: int, y0: int, x1: int, y1: int, height_px: int):  # noqa: ANN001, ANN202
     """Axes whose plot area covers the pixel rectangle [x0, x1) x [y0, y1) (rows from the top)."""
     w_fig, h_fig = fig.get_size_inches() * _DPI
@@ -371,7 +387,7 @@ class _SpeedStrip:
         self.v_ref = np.asarray(sig.speed_ref_mps, dtype=float) * MPS_TO_KPH
         self.v = np.asarray(sig.speed_mps, dtype=float) * MPS_TO_KPH
         self.lo, self.hi = tolerance_band_kmh(t, self.v_ref)
-        self.outside = (self.v < self.lo) | (self.v > self.hi)
+        self.outside = (self.v < self.lo - _OUTSIDE_TOL_KMH) | (self.v > self.hi + _OUTSIDE_TOL_KMH)
         self.phase = sig.phase
         self._chunks: OrderedDict[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = OrderedDict()
 
@@ -541,7 +557,8 @@ class Overlay:
         self.f_gear = np.asarray(s.gear)[idx].astype(int)
         self.f_phase = [s.phase[i] for i in idx] if s.phase is not None else None
         lo, hi = tolerance_band_kmh(t, np.asarray(s.speed_ref_mps, dtype=float) * MPS_TO_KPH)
-        self.f_outside = (self.f_v < np.interp(ft, t, lo) - 1e-9) | (self.f_v > np.interp(ft, t, hi) + 1e-9)
+        self.f_outside = ((self.f_v < np.interp(ft, t, lo) - _OUTSIDE_TOL_KMH)
+                          | (self.f_v > np.interp(ft, t, hi) + _OUTSIDE_TOL_KMH))
         self.t_first, self.t_last = float(t[0]), float(t[-1])
         v_all = max(float(np.max(s.speed_ref_mps)), float(np.max(s.speed_mps))) * MPS_TO_KPH
         self.v_max = max(20.0, math.ceil((v_all + 8.0) / 20.0) * 20.0)
@@ -557,8 +574,8 @@ class Overlay:
         info_h = int(round(1.35 * self.small_px)) + 6 * row + int(1.2 * m)
         self.row_h = row
         self.info = _Box(m, m, min(W - m, m + info_w), min(H - m, m + info_h))
-        sp_h = int(round(0.27 * H))
-        sp_w = int(round((0.58 if with_map else 0.98) * W)) - m
+        sp_h = int(round(0.26 * H))
+        sp_w = int(round(0.60 * W)) - m
         self.speed = _Box(m, H - m - sp_h, m + sp_w, H - m)
         pad = max(4, int(round(0.5 * fp)))
         title_h = int(round(1.5 * self.small_px))
@@ -580,13 +597,16 @@ class Overlay:
         self.map = None
         self.map_plot = None
         if with_map:
-            mw = W - 2 * m - self.speed.x1
-            mh = int(round(0.37 * H))
-            self.map = _Box(self.speed.x1 + m, H - m - mh, W - m, H - m)
+            # top right: the bottom right stays free for the wheels and rollers
+            mw = min(int(round(0.38 * W)), W - 3 * m - self.info.x1)
+            mh = int(round(0.34 * H))
+            self.map = _Box(W - m - mw, m, W - m, m + mh)
             self.map_plot = _Box(self.map.x0 + int(round(4.6 * self.small_px)), self.map.y0 + title_h + pad,
                                  self.map.x1 - 2 * pad, self.map.y1 - int(round(2.6 * self.small_px)))
-            if mw > 0:
+            if mw > 8 * self.small_px:
                 self._panels.append(self.map)
+            else:
+                self.map = self.map_plot = None
 
     def _render_static(self, motor_map, limits: MotorLimits | None) -> None:  # noqa: ANN001
         from matplotlib.patches import FancyBboxPatch
@@ -602,8 +622,9 @@ class Overlay:
         # state panel: title and labels (values are drawn per frame)
         b = self.info
         m = self.margin
-        fig.text((b.x0 + m) / W, 1.0 - (b.y0 + 0.5 * m) / H, self.signals.title, color=_hex(_DIM), fontsize=fs,
-                 family="DejaVu Sans", ha="left", va="top")
+        title = fig.text((b.x0 + m) / W, 1.0 - (b.y0 + 0.5 * m) / H, self.signals.title, color=_hex(_DIM),
+                         fontsize=fs, family="DejaVu Sans", ha="left", va="top")
+        _fit(title, canvas, b.w - 2 * m)
         y_rows = b.y0 + int(0.5 * m) + int(round(1.35 * self.small_px)) + int(0.4 * m)
         self.info_rows = [y_rows + i * self.row_h for i in range(6)]
         labels = ("time", "speed", "gear", "SOC", "battery", "motor")
@@ -613,16 +634,30 @@ class Overlay:
         self.value_x = b.x0 + m + 8 * self.atlas.cell_w
         # speed panel
         sb, p, ov = self.speed, self.plot, self.overview
-        fig.text((sb.x0 + m) / W, 1.0 - (sb.y0 + 0.35 * m) / H, "speed [km/h]", color=_hex(_TEXT), fontsize=fs,
-                 family="DejaVu Sans", ha="left", va="top")
+        head = fig.text((sb.x0 + m) / W, 1.0 - (sb.y0 + 0.35 * m) / H, "speed [km/h]", color=_hex(_TEXT),
+                        fontsize=fs, family="DejaVu Sans", ha="left", va="top")
+        x_leg = sb.x0 + m + head.get_window_extent(renderer=canvas.get_renderer()).width + 1.5 * self.small_px
+        room = p.x1 - x_leg
         legend = [("reference", _REFERENCE), (f"±{BAND_KMH:g} km/h band", _BAND), ("actual", _ACTUAL),
                   ("outside", _OUTSIDE)]
-        x_leg = p.x0 + 0.30 * p.w
-        for text, col in legend:
-            t = fig.text(x_leg / W, 1.0 - (sb.y0 + 0.35 * m) / H, "━ " + text, color=_hex(col), fontsize=fs,
-                         family="DejaVu Sans", ha="left", va="top")
-            ext = t.get_window_extent(renderer=canvas.get_renderer())
-            x_leg += ext.width + 0.8 * self.small_px
+        # shrink the legend's font until it fits between the heading and the end of the plot
+        size = fs
+        for _ in range(8):
+            items = [fig.text(0, 0, "━ " + text, fontsize=size, family="DejaVu Sans") for text, _ in legend]
+            widths = [t.get_window_extent(renderer=canvas.get_renderer()).width for t in items]
+            for t in items:
+                t.remove()
+            gap = 0.6 * size / _PT_PER_PX
+            if sum(widths) + gap * (len(widths) - 1) <= room or size <= 5.0:
+                break
+            size *= 0.9
+        x = x_leg
+        for (text, col), wd in zip(legend, widths, strict=True):
+            if x + wd > p.x1 + 1:
+                break
+            fig.text(x / W, 1.0 - (sb.y0 + 0.35 * m) / H, "━ " + text, color=_hex(col), fontsize=size,
+                     family="DejaVu Sans", ha="left", va="top")
+            x += wd + gap
         ax = _axes_px(fig, p.x0, p.y0, p.x1, p.y1, H)
         ax.set_xlim(0, 1)
         ax.set_ylim(0.0, self.v_max)
@@ -778,12 +813,13 @@ class Overlay:
         for i in range(n, 0, -1):
             k = j - i
             x, y = self._map_px(self.f_w[k], self.f_tq[k])
-            _paste_mask(frame, self._trail[TRAIL_FRAMES - i], x, y, (255, 255, 255), 0.25 + 0.5 * (1 - i / TRAIL_FRAMES))
+            fade = 0.25 + 0.5 * (1 - i / TRAIL_FRAMES)
+            _paste_mask(frame, self._trail[TRAIL_FRAMES - i], x, y, (255, 255, 255), fade)
         x, y = self._map_px(self.f_w[j], self.f_tq[j])
         _paste_mask(frame, self._dot_ring, x, y, (20, 20, 20))
         _paste_mask(frame, self._dot, x, y, _DRIVE if self.f_tq[j] >= 0 else _REGEN)
         eta = self.f_eta[j]
-        text = f"η {100.0 * eta:4.1f} %" if math.isfinite(eta) and eta > 0.0 else "η   –   "
+        text = f"η {100.0 * eta:4.1f} %" if math.isfinite(eta) and eta > 0.0 else "η   -- %"
         self.atlas.draw(frame, self.map.x1 - self.margin, self.map.y0 + 0.25 * self.margin, text, _TEXT, align="right")
 
     def _draw_info(self, frame: np.ndarray, j: int, t: float) -> None:

@@ -163,10 +163,12 @@ __all__ = [
     "camera_names",
     "check_frame_size",
     "check_size",
+    "display_qpos",
     "frame_count",
     "frame_times_s",
     "gl_status",
     "interpolate_qpos",
+    "render_still",
     "render_video",
     "require_gl",
 ]
@@ -185,6 +187,7 @@ ORBIT_PERIOD_S = 60.0
 
 _NICE_SPEEDUPS = (1, 2, 3, 4, 5, 6, 8, 10, 12, 15, 20, 25, 30, 40, 50, 60, 80, 100, 120, 150, 200, 300, 400, 600)
 _N_BUFFERS = 4
+_SWITCH_INTERVAL_S = 0.001
 _INSTALL_HINT = ("install Mesa's EGL (apt-get install libegl1 libgl1-mesa-dri) or OSMesa (apt-get install libosmesa6 "
                  "and set MUJOCO_GL=osmesa)")
 
@@ -213,12 +216,15 @@ class QualityPreset:
 
 
 QUALITY_PRESETS: dict[str, QualityPreset] = {
-    # measured with llvmpipe on the 2-core machine (docs/RENDER.md): the bare renderer does
-    # ~110 fps at 640x360 and ~33 at 1280x720 in draft, ~28 / ~13 in final
+    # Measured with llvmpipe on the 2-core machine (docs/RENDER.md), bare renderer, orbit camera:
+    # draft ~75-95 fps at 640x360 and ~45 at 1280x720; final ~13 / ~8. Shadows and 2x MSAA each
+    # cost ~1.6x and the costs multiply (~3x together). Draft encodes with x264 "ultrafast": on two
+    # cores the encoder takes its CPU from llvmpipe; "veryfast" cost ~15 % of the draft frame rate
+    # at 1280x720 but makes files ~3x smaller. Final is render-bound, so it uses "veryfast".
     "draft": QualityPreset("draft", offsamples=0, shadows=False, shadowsize_px=1024, reflections=False, crf=23,
+                           x264_preset="ultrafast"),
+    "final": QualityPreset("final", offsamples=2, shadows=True, shadowsize_px=2048, reflections=False, crf=21,
                            x264_preset="veryfast"),
-    "final": QualityPreset("final", offsamples=2, shadows=True, shadowsize_px=1024, reflections=False, crf=20,
-                           x264_preset="faster"),
 }
 
 
@@ -513,10 +519,10 @@ class _CameraRig:
         if name == "track" and self.body >= 0:
             cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
             cam.trackbodyid = self.body
-            cam.distance, cam.azimuth, cam.elevation = 8.0, 140.0, -14.0
+            cam.distance, cam.azimuth, cam.elevation = 8.5, 75.0, -13.0  # right side, a little from behind
         else:
             cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-            cam.distance, cam.azimuth, cam.elevation = 8.2, 35.0, -17.0
+            cam.distance, cam.azimuth, cam.elevation = 9.0, 35.0, -17.0
         self.cam = cam
         self.azimuth0 = float(cam.azimuth)
 
@@ -602,6 +608,34 @@ def _spin_joints(model: mujoco.MjModel) -> np.ndarray:
     return np.asarray(model.jnt_qposadr[hinge], dtype=int)
 
 
+def display_qpos(model: mujoco.MjModel, qpos: np.ndarray, speedup: float, spin: str = "realtime") -> np.ndarray:
+    """The positions a video shows: with spin "realtime" and speedup > 1 the hinge angles are
+    divided by the speedup (from qpos0), so spinning parts turn at their real speed in a
+    time-lapse; otherwise (and always for slide joints) qpos itself.
+
+    Args:
+        model: the compiled scene.
+        qpos: (m, nq) positions at the frame times.
+        speedup: seconds of cycle per second of video.
+        spin: "realtime" or "cycle".
+
+    Returns:
+        (m, nq) positions (a new array when changed).
+
+    Raises:
+        TwinInputError: an unknown spin mode.
+    """
+    if spin not in ("realtime", "cycle"):
+        raise TwinInputError(f"--spin must be 'realtime' or 'cycle', got {spin!r}")
+    if spin == "cycle" or speedup <= 1.0:
+        return qpos
+    out = np.array(qpos, dtype=float, copy=True)
+    adr = _spin_joints(model)
+    q0 = np.asarray(model.qpos0, dtype=float)[adr]
+    out[:, adr] = q0 + (out[:, adr] - q0) / speedup
+    return out
+
+
 # ------------------------------------------------------------------------------------------------
 # the video
 
@@ -619,9 +653,10 @@ class VideoSettings:
         quality: "draft" or "final" (`QUALITY_PRESETS`).
         overlay: composite the data panels (frames smaller than `twin.overlay.MIN_OVERLAY_SIZE`
             never get them).
-        spin: "realtime": hinge angles (wheels, rollers, shafts) are shown divided by the speedup, so
-            in a time-lapse they turn at their real speed instead of aliasing into flicker;
-            "cycle": the true angles at each frame's cycle time.
+        spin: "realtime": in a time-lapse (speedup > 1) the hinge angles (wheels, rollers, shafts)
+            are shown divided by the speedup, so they turn at their real speed instead of aliasing
+            into flicker; "cycle": the true angles at each frame's cycle time (always the case
+            for speedup <= 1, i.e. real time and slow motion).
     """
 
     camera: str = DEFAULT_CAMERA
@@ -631,7 +666,7 @@ class VideoSettings:
     speedup: float | None = None
     start_s: float | None = None
     end_s: float | None = None
-    quality: str = "final"
+    quality: str = "draft"
     overlay: bool = True
     spin: str = "realtime"
 
@@ -695,14 +730,12 @@ def resolve_clip(settings: VideoSettings, run_start_s: float, run_end_s: float) 
 
 
 def _overlay_for(record: RunRecord, params, width: int, height: int, times: np.ndarray):  # noqa: ANN001, ANN202
-    from twin.overlay import MIN_OVERLAY_SIZE, MotorLimits, Overlay, OverlaySignals
+    """The run's `twin.overlay.Overlay` for these frames, or None (see `_no_overlay_reason`)."""
+    from twin.overlay import MotorLimits, Overlay, OverlaySignals
 
-    if width < MIN_OVERLAY_SIZE[0] or height < MIN_OVERLAY_SIZE[1]:
+    if _no_overlay_reason(record, width, height):
         return None
     log = record.log
-    missing = [k for k in RunRecord.LOG_KEYS if k not in log]
-    if missing:
-        return None
     motor_map = limits = None
     if params is not None:
         from twin.components import build_components
@@ -721,6 +754,18 @@ def _overlay_for(record: RunRecord, params, width: int, height: int, times: np.n
                          battery_power_w=log["battery_internal_power_w"], phase=record.phase_labels(),
                          title=" · ".join(p for p in parts if p))
     return Overlay(width, height, sig, times, motor_map, limits)
+
+
+def _no_overlay_reason(record: RunRecord, width: int, height: int) -> str:
+    """Why a video of this run at this size gets no overlays ("" when it does)."""
+    from twin.overlay import MIN_OVERLAY_SIZE
+
+    if width < MIN_OVERLAY_SIZE[0] or height < MIN_OVERLAY_SIZE[1]:
+        return f"no overlays below {MIN_OVERLAY_SIZE[0]}x{MIN_OVERLAY_SIZE[1]}"
+    missing = [k for k in RunRecord.LOG_KEYS if k not in record.log]
+    if missing:
+        return f"no overlays (the run did not log {', '.join(missing)})"
+    return ""
 
 
 def _say(message: str) -> None:
@@ -757,8 +802,6 @@ def render_video(path: str | os.PathLike[str], scene_path: str | os.PathLike[str
     if out.suffix.lower() != ".mp4":
         raise TwinInputError(f"--video '{out}' must end in .mp4 (H.264 MP4)")
     start, end, speedup = resolve_clip(settings, record.start_s, record.end_s)
-    if settings.spin not in ("realtime", "cycle"):
-        raise TwinInputError(f"spin must be 'realtime' or 'cycle', got {settings.spin!r}")
     if settings.quality not in QUALITY_PRESETS:
         raise TwinInputError(f"--quality must be one of {', '.join(QUALITY_PRESETS)}, got {settings.quality!r}")
     model, _ = build_model(scene_path, params)
@@ -771,10 +814,7 @@ def render_video(path: str | os.PathLike[str], scene_path: str | os.PathLike[str
     times = frame_times_s(start, end, settings.fps, speedup)
     n = times.size
     qpos = interpolate_qpos(record.traj_time_s, record.qpos, times)
-    if settings.spin == "realtime" and speedup != 1.0:
-        adr = _spin_joints(model)
-        q0 = np.asarray(model.qpos0)[adr]
-        qpos[:, adr] = q0 + (qpos[:, adr] - q0) / speedup
+    qpos = display_qpos(model, qpos, speedup, settings.spin)
     w, h = settings.width, settings.height
     overlay = _overlay_for(record, params, w, h, times) if settings.overlay else None
     preset = QUALITY_PRESETS[settings.quality]
@@ -784,7 +824,7 @@ def render_video(path: str | os.PathLike[str], scene_path: str | os.PathLike[str
         if log is not None:
             log(f"video: {n} frames = {n / settings.fps:.1f} s at {settings.fps:g} fps, cycle {start:g}-{end:g} s at "
                 f"{speedup:g}x, {w}x{h} {settings.quality}, camera {settings.camera}"
-                f"{'' if overlay is not None or not settings.overlay else ', no overlays (frame too small)'}: "
+                f"{', ' + _no_overlay_reason(record, w, h) if overlay is None and settings.overlay else ''}: "
                 f"estimated {_mmss(estimate)} ({GL_CHOICE.backend})")
 
         def write(tmp: str) -> None:
@@ -802,6 +842,50 @@ def render_video(path: str | os.PathLike[str], scene_path: str | os.PathLike[str
     return report
 
 
+def render_still(path: str | os.PathLike[str] | None, scene_path: str | os.PathLike[str], params, record: RunRecord,
+                 t_s: float, settings: VideoSettings = VideoSettings()) -> np.ndarray:  # noqa: ANN001, B008
+    """Render the frame of cycle time t_s, with overlays, as a PNG (e.g. for a README).
+
+    The orbit camera stands where the whole-run video (from the run's start at the settings'
+    speedup) has it at that moment; the overlays' scrolling window ends at t_s + `SPEED_FUTURE_S`.
+
+    Args:
+        path: the .png to write, or None to only return the image.
+        scene_path, params, record: as for `render_video`.
+        t_s: cycle time to show [s], within the run.
+        settings: camera, size, quality, overlay, spin (fps/start/end are not used; speedup sets
+            the orbit position and the spin scaling).
+
+    Returns:
+        The image (height x width x 3 uint8).
+
+    Raises:
+        TwinInputError: as for `render_video`, or t_s outside the run.
+    """
+    from twin.io import atomic_write
+    from twin.sim import build_model
+
+    if not record.start_s <= t_s <= record.end_s:
+        raise TwinInputError(f"t = {t_s:g} s is outside the run ({record.start_s:g} .. {record.end_s:g} s)")
+    speedup = settings.speedup or auto_speedup(record.end_s - record.start_s)
+    model, _ = build_model(scene_path, params)
+    check_size(model, settings.width, settings.height)
+    require_gl()
+    times = np.array([float(t_s)])
+    qpos = interpolate_qpos(record.traj_time_s, record.qpos, times)
+    qpos = display_qpos(model, qpos, speedup, settings.spin)
+    overlay = _overlay_for(record, params, settings.width, settings.height, times) if settings.overlay else None
+    with SceneRenderer(model, settings.camera, settings.width, settings.height, settings.quality) as sr:
+        img = sr.render(qpos[0], (t_s - record.start_s) / speedup)
+    if overlay is not None:
+        overlay.compose(img, 0)
+    if path is not None:
+        import imageio.v3 as iio
+
+        atomic_write(path, lambda tmp: iio.imwrite(tmp, img, extension=".png", optimize=True))
+    return img
+
+
 def _mmss(seconds: float) -> str:
     s = int(round(seconds))
     return f"{s // 60}:{s % 60:02d}"
@@ -809,28 +893,35 @@ def _mmss(seconds: float) -> str:
 
 def _estimate_s(sr: SceneRenderer, overlay, qpos: np.ndarray, times: np.ndarray, fps: float,  # noqa: ANN001
                 n: int) -> float:
-    """Seconds for the whole video, from timing a few frames spread over the clip (render + overlay).
+    """Seconds for the whole video, from timing a few frames spread over the clip.
 
-    The encoder and the overlay run beside the renderer; on two cores they share the CPU with
-    llvmpipe, so the estimate adds half of their time (measured ratio, docs/RENDER.md).
+    Per frame: the render time, plus half of the overlay and encoder time (they run beside the
+    renderer, but on two cores they take part of llvmpipe's CPU; the ratio was measured, see
+    docs/RENDER.md). The overlay of each sample frame is composed twice and the second one timed,
+    so the one-off rendering of a speed-strip chunk is not counted as per-frame cost.
     """
     import time
 
     buf = np.empty((sr.height, sr.width, 3), dtype=np.uint8)
     picks = np.unique(np.linspace(0, n - 1, min(n, 5)).astype(int))
-    sr.render(qpos[picks[0]], 0.0, out=buf)  # warm-up (shader compilation, first upload)
+    sr.render(qpos[picks[0]], 0.0, out=buf)  # warm-up (first upload of the scene)
     t_r = t_o = 0.0
     for j in picks:
         a = time.perf_counter()
         sr.render(qpos[j], j / fps, out=buf)
-        b = time.perf_counter()
+        t_r += time.perf_counter() - a
         if overlay is not None:
             overlay.compose(buf, int(j))
-        t_r += b - a
-        t_o += time.perf_counter() - b
+            a = time.perf_counter()
+            overlay.compose(buf, int(j))
+            t_o += time.perf_counter() - a
     k = len(picks)
-    encode_s = 4.0e-9 * sr.width * sr.height  # ~4 ms per 720p frame of CPU at x264 "veryfast"
+    encode_s = _ENCODE_NS_PER_PX.get(sr.preset.x264_preset, 12.0) * 1e-9 * sr.width * sr.height
     return n * (t_r / k + 0.5 * (t_o / k + encode_s))
+
+
+_ENCODE_NS_PER_PX = {"ultrafast": 5.0, "superfast": 9.5, "veryfast": 11.5, "faster": 18.0}
+"""Wall time of libx264 per pixel and frame on the 2-core machine (fed from memory), by preset."""
 
 
 class EncoderError(RuntimeError):
@@ -922,6 +1013,10 @@ def _pipeline(sr: SceneRenderer, overlay, qpos: np.ndarray, fps: float, path: st
             free.put(None)  # wake the renderer
 
     worker = threading.Thread(target=work, name="twin-video-encode", daemon=True)
+    # The renderer releases the GIL inside mjr_render; when it returns it must not wait up to the
+    # default 5 ms switch interval for the worker's Python code to yield (measured: +5..10 % fps).
+    switch = sys.getswitchinterval()
+    sys.setswitchinterval(min(switch, _SWITCH_INTERVAL_S))
     worker.start()
     bar = tqdm(total=n, unit="frame", desc="video", disable=not progress, dynamic_ncols=True, file=sys.stderr)
     ok = False
@@ -945,3 +1040,4 @@ def _pipeline(sr: SceneRenderer, overlay, qpos: np.ndarray, fps: float, path: st
             full.put(None)
             enc.kill()
             worker.join(timeout=5)
+        sys.setswitchinterval(switch)

@@ -106,7 +106,7 @@
       <!-- mass = vehicle.mass_kg minus the seven spinning bodies (set from Python) -->
       <inertial pos="1.3 0 0.55" mass="1369.993" diaginertia="650 2300 2400"/>
       <!-- cameras that travel with the van (on the road; on the dyno the chassis stands still) -->
-      <camera name="side" pos="1.3 -7.8 1.21" xyaxes="1 0 0 0 0.102 0.9948" mode="trackcom"/>
+      <camera name="side" pos="1.3 -7.0 1.61" xyaxes="1 0 0 0 0.2028 0.9792" mode="trackcom"/>
       <camera name="rear_quarter" pos="-4.6 -4.4 2.01" xyaxes="0.6178 -0.7863 0 0.1826 0.1434 0.9727"
               mode="trackcom"/>
       <camera name="chase" pos="-8 0 2.11" xyaxes="0 -1 0 0.2002 0 0.9798" mode="trackcom"/>
