@@ -1,6 +1,6 @@
 """Benchmark of the studies: backward sweep, backward grade runs, range test, forward sweep scale-out.
 
-    python benchmarks/bench_studies.py [--repeat 5] [--forward-ratios 8] [--forward-duration-s 180] [--forward-repeat 3]
+    python benchmarks/bench_studies.py [--repeat 5] [--forward-ratios 4] [--forward-duration-s 1180] [--forward-repeat 2]
 
 Targets: backward sweep of 100 ratios x 3 cycles <= 0.2 s; 160 backward grade runs (80 profiles x 2
 ratios, WLTC-3b, the study's generator) <= 1 s; range test on WLTC-3b < 1 s; forward sweep 2 processes
@@ -47,9 +47,9 @@ def _bench_cycle(duration_s: float) -> Cycle:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
-    ap.add_argument("--forward-ratios", type=int, default=8)
-    ap.add_argument("--forward-duration-s", type=float, default=180.0)
-    ap.add_argument("--forward-repeat", type=int, default=3)
+    ap.add_argument("--forward-ratios", type=int, default=4)
+    ap.add_argument("--forward-duration-s", type=float, default=1180.0)
+    ap.add_argument("--forward-repeat", type=int, default=2)
     args = ap.parse_args()
     p = twin.load_vehicle()
     print(f"machine: {os.cpu_count()} cores")

@@ -94,7 +94,12 @@ def _progress(total: int, desc: str, disable: bool | None):  # noqa: ANN202 - tq
 def _mp_context() -> multiprocessing.context.BaseContext:
     """forkserver where it exists (safe with threads in the parent), else spawn."""
     methods = multiprocessing.get_all_start_methods()
-    return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+    if "forkserver" in methods:
+        ctx = multiprocessing.get_context("forkserver")
+        # the server imports the heavy modules once; every worker forks from it with them loaded
+        ctx.set_forkserver_preload(["numpy", "mujoco", "twin.forward", "twin.backward", "twin.studies"])
+        return ctx
+    return multiprocessing.get_context("spawn")
 
 
 class LocalExecutor(_Base):
