@@ -19,6 +19,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from twin.cli import _number
 from twin.errors import TwinInputError
 
 __all__ = ["add_video_args", "check_video_args", "cmd_render", "register", "render_run_result"]
@@ -32,19 +33,10 @@ def _first_line(exc: BaseException) -> str:
     return text.splitlines()[0].strip() if text else type(exc).__name__
 
 
-def _float(flag: str) -> Callable[[str], float]:
-    def parse(text: str) -> float:
-        try:
-            return float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{flag} expects a number, got {text!r}") from None
-    return parse
-
-
 def _speedup(text: str) -> float | None:
     if text.strip().lower() == "auto":
         return None
-    return _float("--speedup")(text)
+    return _number("--speedup")(text)
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -76,13 +68,13 @@ def add_video_args(parser: argparse.ArgumentParser, video_help: str | None = Non
                         "chassis); default orbit")
     g.add_argument("--size", metavar="WxH", type=_size,
                    help=f"frame size in pixels, even, at most the scene's off-screen buffer; default {_SIZE_DEFAULT}")
-    g.add_argument("--fps", type=_float("--fps"), metavar="N", help="frames per second of the video; default 30")
+    g.add_argument("--fps", type=_number("--fps"), metavar="N", help="frames per second of the video; default 30")
     g.add_argument("--speedup", type=_speedup, metavar="K",
                    help="time-lapse: K seconds of cycle per second of video; default auto = the smallest of 1, 2, "
                         "3, 4, 5, 6, 8, 10, 12, 15, 20, ... that keeps the video <= 2 min (NEDC: 10, WLTC: 15)")
-    g.add_argument("--start", type=_float("--start"), metavar="S",
+    g.add_argument("--start", type=_number("--start"), metavar="S",
                    help="first second of the cycle to show; default the start of the run")
-    g.add_argument("--end", type=_float("--end"), metavar="S",
+    g.add_argument("--end", type=_number("--end"), metavar="S",
                    help="last second of the cycle (not included); default the end of the run")
     g.add_argument("--quality", choices=_QUALITIES,
                    help="draft (default): no anti-aliasing, no shadows, a whole NEDC at 1280x720 in ~2 min on "
