@@ -42,6 +42,7 @@ from twin.errors import TwinInputError
 from twin.metrics import gtr15_drive_quality, j2951_metrics, trace_tolerance
 from twin.physics import battery as batt
 from twin.physics import driveline, road_load
+from twin.physics.motor import torque_limit_nm
 from twin.physics.vehicle import wheel_side_mass_kg
 from twin.units import J_TO_WH, MPS_TO_KPH
 
@@ -146,7 +147,7 @@ def run_forward(params: VehicleParams, cycle: Cycle, scene: str | Path = "scenes
     f_brake_max = BRAKE_DECEL_MAX_MPS2 * p.vehicle.mass_kg
     share, fade_hi, fade_lo = p.braking.regen_share, p.braking.regen_fade_start_kph / 3.6, p.braking.regen_fade_end_kph / 3.6
     loss_at = c.motor_map.loss_scalar_w
-    env = __import__("twin.physics.motor", fromlist=["torque_limit_nm"]).torque_limit_nm
+    env = torque_limit_nm
     soc_max_it = (1.0 - blim.soc_max) * bpar.q_ah
 
     log = {k: np.zeros(n) for k in (
@@ -220,7 +221,7 @@ def run_forward(params: VehicleParams, cycle: Cycle, scene: str | Path = "scenes
             elif shifter is not None:
                 want = shifter.update(v)
             else:
-                want = _optimal_choice(optimal, c, v, v_ahead_l[k], f_ff0_l[k], dt_c, sims_gear=gear)
+                want = _optimal_choice(optimal, c, v, f_ff0_l[k], dt_c)
             if want != gear and (planned_l is not None or t - last_shift_t >= dwell):
                 if want == 0 or gear == 0 or shift_time <= 0.0:
                     e_sync += sim.engage(want, sync=True)
@@ -400,8 +401,7 @@ def _regen_torque_for_power(p_target_w: float, w: float, t_start: float, loss_at
     return hi
 
 
-def _optimal_choice(shifter: gearlib.OptimalShifter, c: Any, v: float, v_ahead: float, f_ff: float,
-                    dt_c: float, sims_gear: int) -> int:
+def _optimal_choice(shifter: gearlib.OptimalShifter, c: Any, v: float, f_ff: float, dt_c: float) -> int:
     """Per-gear battery power for the driver's present demand (backward physics), then the shifter."""
     from twin.backward import powertrain_point
 
@@ -412,7 +412,6 @@ def _optimal_choice(shifter: gearlib.OptimalShifter, c: Any, v: float, v_ahead: 
     pt = powertrain_point(c, np.full(ratios.shape, v), np.zeros(ratios.shape), tw, ratios)
     feasible = (pt["shortfall_torque_nm"] <= 1e-6) & ~pt["overspeed"]
     short = np.maximum(pt["shortfall_torque_nm"], 0.0) * v / c.params.vehicle.wheel_radius_m
-    del v_ahead, sims_gear
     return int(shifter.update(pt["motor_power_elec_w"], feasible, dt_c, shortfall_w_by_gear=short))
 
 
@@ -447,7 +446,6 @@ def _summary(p: VehicleParams, c: Any, cycle: Cycle, strategy: str, s: dict[str,
     tol = trace_tolerance(t, vr, v)
     behind = [e for e in tol["events"] if e["side"] == "low"]
     # seconds the van is below the band while at full power (it cannot follow there)
-    grid_t = t
     low = v < _band_low(t, vr)
     cannot = low & full_pedal
     j = j2951_metrics(t, vr, v, c.road.f0_n, c.road.f1_n_per_mps, c.road.f2_n_per_mps2, p.vehicle.mass_kg)
@@ -496,7 +494,6 @@ def _summary(p: VehicleParams, c: Any, cycle: Cycle, strategy: str, s: dict[str,
         "n_shifts": int(np.count_nonzero(np.diff(s["gear"]) != 0)),
     }
     summary["warnings"] = _warnings(summary)
-    del grid_t
     return summary
 
 
