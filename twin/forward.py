@@ -181,7 +181,6 @@ def run_forward(params: VehicleParams, cycle: Cycle, scene: str | Path = "scenes
     last_shift_t = -1e9
     wm_prev = sim.motor_speed_rad_s()
     dwell = p.gears.min_dwell_s
-    sums = dict.fromkeys(("batt", "road", "drv", "mot", "bat", "brk", "refused"), 0.0)
 
     ix = sim.index
     qpos, qvel = sim.data.qpos, sim.data.qvel
@@ -295,13 +294,6 @@ def run_forward(params: VehicleParams, cycle: Cycle, scene: str | Path = "scenes
         p_acc = v_t * i_a
         if p_acc > p_e + 1e-9:  # charge refused by the battery: that energy goes to the friction brakes
             refused_w = p_acc - p_e
-        sums["batt"] += e_v * i_a * dt_c
-        sums["road"] += w_road
-        sums["drv"] += w_loss
-        sums["mot"] += p_loss * dt_c
-        sums["bat"] += loss_b * dt_c
-        sums["brk"] += w_brk
-        sums["refused"] += refused_w * dt_c
         wm_prev = wm
         # ---- log
         lg_v[k] = v
@@ -332,6 +324,14 @@ def run_forward(params: VehicleParams, cycle: Cycle, scene: str | Path = "scenes
     if traj is not None:
         traj[n] = sim.data.qpos
     ke1 = sim.kinetic_energy_j()
+    # energy sums of the audit, from the per-step logs (each entry is work / dt of its step)
+    sums = {"batt": float(log["battery_internal_power_w"].sum() * dt_c),
+            "road": float(log["road_load_power_w"].sum() * dt_c),
+            "drv": float(log["driveline_loss_w"].sum() * dt_c),
+            "mot": float(log["motor_loss_w"].sum() * dt_c),
+            "bat": float(log["battery_loss_w"].sum() * dt_c),
+            "refused": float(log["regen_refused_w"].sum() * dt_c)}
+    sums["brk"] = float(log["friction_brake_loss_w"].sum() * dt_c) - sums["refused"]
     log["motor_power_mech_w"] = log["motor_torque_nm"] * log["motor_speed_rad_s"]  # = torque x angle step / dt
     log["motor_power_elec_w"] = log["motor_power_mech_w"] + log["motor_loss_w"]
     # power through the tyres into the roller (dyno) or the road: road load + the change of kinetic
