@@ -198,10 +198,7 @@ def select_gears(c: Components, strategy: str, time_s: np.ndarray, dt_s: np.ndar
         return np.where(moving, int(strategy.split(":")[1]), 0)
     ratios = c.ratios.reshape((n,) + (1,) * len(shape)) * final_ratio_scale[None]
     if strategy == "schedule":
-        if v.ndim == 1:
-            sel = np.broadcast_to(gearlib.schedule_gears_vectorised(v, c.schedule), shape)
-        else:
-            sel = np.stack([gearlib.schedule_gears_vectorised(row, c.schedule) for row in v])
+        sel = np.broadcast_to(gearlib.schedule_gears_vectorised(v, c.schedule), shape)
         # kick-down: only where the scheduled gear cannot deliver, look at the other gears
         v2, a2 = np.broadcast_to(v, shape), np.broadcast_to(a, shape)
         ratio_sel = np.concatenate([[0.0], c.ratios])[sel] * final_ratio_scale
@@ -236,16 +233,21 @@ def select_gears(c: Components, strategy: str, time_s: np.ndarray, dt_s: np.ndar
 TABLE_STEP_MPS = 0.02  # speed resolution of the acceleration tables used by the trace repair
 
 
-def _net_force_tables(c: Components, ratio_scale: float, v_max_mps: float) -> tuple[np.ndarray, np.ndarray]:
-    """Per gear (rows 0..n; row 0 = neutral) the largest tractive force minus the level road load on a
-    speed grid, and the equivalent mass of each gear: a = (table(u) - F_grade) / m_eq."""
+def _net_force_tables(c: Components, ratio_scale: np.ndarray | float, v_max_mps: float
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Per gear (row 0 = neutral) the largest tractive force minus the level road load on a speed grid,
+    and the equivalent mass of each gear: a = (table(u) - F_grade) / m_eq.
+
+    Shapes: (k, n_gears + 1, G) and (k, n_gears + 1) for k ratio scales (a scalar gives k = 1).
+    """
     p = c.params
     r = p.vehicle.wheel_radius_m
+    scale = np.atleast_1d(np.asarray(ratio_scale, dtype=float))
     u = np.arange(0.0, v_max_mps + 2 * TABLE_STEP_MPS, TABLE_STEP_MPS)
-    ratios = np.concatenate([[0.0], c.ratios * ratio_scale])[:, None]
-    f_avail = c.drive_torque_limit_nm(u[None, :] / r * ratios) * ratios * c.eta / r
-    table = f_avail - road_load.road_load_force_n(u, c.road)[None, :]
-    m_eq = p.vehicle.mass_kg * p.vehicle.mass_factor_wheels + c.inertias.motor_side_kg_m2 * (ratios[:, 0] / r) ** 2
+    ratios = np.concatenate([[0.0], c.ratios])[None, :] * scale[:, None]  # (k, n+1)
+    f_avail = c.drive_torque_limit_nm(u[None, None, :] / r * ratios[:, :, None]) * ratios[:, :, None] * c.eta / r
+    table = f_avail - road_load.road_load_force_n(u, c.road)[None, None, :]
+    m_eq = p.vehicle.mass_kg * p.vehicle.mass_factor_wheels + c.inertias.motor_side_kg_m2 * (ratios / r) ** 2
     return table, m_eq
 
 
@@ -274,6 +276,7 @@ def repair_trace(c: Components, strategy: str, time_s: np.ndarray, speed_mps: np
     if not bad:
         return np.asarray(speed_mps, dtype=float)
     table, m_eq = _net_force_tables(c, ratio_scale, float(np.max(speed_mps)))
+    table, m_eq = table[0], m_eq[0]
     rows = table.tolist()
     inv_m = (1.0 / m_eq).tolist()
     last = len(rows[0]) - 2
@@ -336,9 +339,8 @@ def repair_traces(c: Components, strategy: str, time_s: np.ndarray, speed_mps: n
     if steps.size == 0:
         return u
     v_top = float(v_ref.max())
-    tabs = [_net_force_tables(c, float(sc), v_top) for sc in ratio_scale]
-    table = np.stack([t for t, _ in tabs])  # (k, n_gears + 1, G)
-    inv_m = np.stack([1.0 / m for _, m in tabs])  # (k, n_gears + 1)
+    table, m_eq = _net_force_tables(c, ratio_scale, v_top)  # (k, n_gears + 1, G), (k, n_gears + 1)
+    inv_m = 1.0 / m_eq
     accel_tab = table * inv_m[:, :, None]  # acceleration on the level, per gear
     grade_acc = np.asarray(grade_force_n, dtype=float)[None, None, :] * inv_m[:, :, None]  # (k, g, N)
     last = table.shape[-1] - 2

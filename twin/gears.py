@@ -396,17 +396,17 @@ def schedule_gears_vectorised(
     """
     g0 = _check_gear(initial_gear, schedule.n_gears, "initial_gear")
     v = np.asarray(speed_mps, dtype=float)
-    if v.ndim != 1:
-        raise TwinInputError(f"speed_mps must be a 1-D array, got shape {v.shape}")
+    if v.ndim not in (1, 2):
+        raise TwinInputError(f"speed_mps must be a 1-D trace (or 2-D: one trace per row), got shape {v.shape}")
     lo, hi = schedule.gear_range(v)
-    n = lo.size
+    n = lo.shape[-1]
     step = 1
     while step < n:
         # Element i holds the composite clip of samples (i-step, i]; fold in (i-2*step, i-step].
-        new_lo = np.clip(lo[:-step], lo[step:], hi[step:])
-        new_hi = np.clip(hi[:-step], lo[step:], hi[step:])
-        lo[step:] = new_lo
-        hi[step:] = new_hi
+        new_lo = np.clip(lo[..., :-step], lo[..., step:], hi[..., step:])
+        new_hi = np.clip(hi[..., :-step], lo[..., step:], hi[..., step:])
+        lo[..., step:] = new_lo
+        hi[..., step:] = new_hi
         step *= 2
     return np.clip(g0, lo, hi).astype(np.int64)
 

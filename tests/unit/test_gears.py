@@ -426,3 +426,12 @@ def test_parse_strategy(text: str, cycle: str, expected: str) -> None:
 def test_parse_strategy_errors(text: str, cycle: str, match: str) -> None:
     with pytest.raises(TwinInputError, match=match):
         parse_strategy(text, cycle)
+
+
+def test_schedule_vectorised_rows_equal_single_traces():
+    """One trace per row gives, row by row, the same gears as the 1-D call."""
+    rng = np.random.default_rng(3)
+    v = np.cumsum(rng.normal(0.0, 1.5, size=(4, 300)), axis=1).clip(0.0, 35.0)
+    both = schedule_gears_vectorised(v)
+    for row, g in zip(v, both):
+        np.testing.assert_array_equal(schedule_gears_vectorised(row), g)
