@@ -85,7 +85,7 @@ def wheel_force_demand_n(c: Components, speed_mps: np.ndarray, accel_mps2: np.nd
 
 def powertrain_point(c: Components, speed_mps: np.ndarray, accel_mps2: np.ndarray, wheel_torque_nm: np.ndarray,
                      ratio: np.ndarray, regen_allowed: np.ndarray | float = 1.0,
-                     with_losses: bool = True) -> dict[str, np.ndarray]:
+                     with_losses: bool = True, rotor: tuple | None = None) -> dict[str, np.ndarray]:
     """Solve one operating point per element: motor torque within its envelope, brake split, powers.
 
     Args:
@@ -96,6 +96,10 @@ def powertrain_point(c: Components, speed_mps: np.ndarray, accel_mps2: np.ndarra
         ratio: overall ratio motor/wheel of the engaged gear; 0 = disconnected (neutral, clutch out).
         regen_allowed: 1 where the battery accepts charge, 0 where it does not.
         with_losses: also evaluate the motor loss map (not needed to rank feasibility).
+        rotor: optional (w_start, w_end, dt): the rotor's speed at the start and end of each interval
+            (the start is where the previous interval left it, so a gear change shows as a jump the
+            motor must make up, as in the forward model's active synchronisation; in neutral the
+            motor alone turns the rotor). Without it the rotor follows the gear: J alpha.
 
     Returns:
         Arrays: motor speed/torque, gearbox input torque, motor-side wheel torque, friction torque,
@@ -111,16 +115,31 @@ def powertrain_point(c: Components, speed_mps: np.ndarray, accel_mps2: np.ndarra
     t_target = braking.regen_target_wheel_torque_nm(wheel_torque_nm, speed_mps, p.braking)
     t_target = np.where(wheel_torque_nm < 0.0, t_target * regen_allowed, t_target)
     t_gb_des = driveline.input_torque_from_wheel_nm(t_target, ratio, c.eta)
-    t_m_des = np.where(connected, j_m * alpha_m + t_gb_des, 0.0)
-    t_up = c.drive_torque_limit_nm(w_m)
-    t_lo = -c.regen_torque_limit_nm(w_m)
-    t_m = np.where(connected, np.clip(t_m_des, t_lo, t_up), 0.0)
-    t_gb = np.where(connected, t_m - j_m * alpha_m, 0.0)
+    if rotor is None:
+        t_in = j_m * alpha_m
+        t_free = 0.0
+        w_mot = w_m
+    else:
+        w_s, w_e, dt_s = rotor
+        p_rot = 0.5 * j_m * (w_e * w_e - w_s * w_s) / dt_s  # the rotor's kinetic-energy change per second
+        w_rot = 0.5 * (w_s + w_e)
+        geared = connected & (w_m > 1e-9)
+        t_in = np.where(geared, p_rot / np.where(geared, w_m, 1.0), 0.0)
+        free = ~connected & (w_rot > 1e-9)
+        t_free = np.where(free, p_rot / np.where(free, w_rot, 1.0), 0.0)
+        w_mot = np.where(connected, w_m, w_rot)
+    t_m_des = np.where(connected, t_in + t_gb_des, t_free)
+    t_up = c.drive_torque_limit_nm(w_mot)
+    t_lo = -c.regen_torque_limit_nm(w_mot)
+    t_m = np.clip(t_m_des, t_lo, t_up)
+    t_gb = np.where(connected, t_m - t_in, 0.0)
     t_w_mot = np.where(connected, driveline.wheel_torque_from_input_nm(t_gb, ratio, c.eta), 0.0)
     t_fric = braking.friction_brake_torque_nm(wheel_torque_nm, t_w_mot)
     t_ach = t_w_mot + t_fric
     out = {
-        "motor_speed_rad_s": w_m,
+        "motor_speed_rad_s": w_mot,
+        "gearbox_input_speed_rad_s": w_m,
+        "motor_side_inertia_power_w": np.where(connected, t_in * w_m, t_m * w_mot),
         "motor_torque_nm": t_m,
         "motor_torque_demand_nm": t_m_des,
         "gearbox_input_torque_nm": t_gb,
@@ -139,17 +158,17 @@ def add_powers(c: Components, pt: dict[str, np.ndarray], speed_mps: np.ndarray, 
                ratio: np.ndarray) -> dict[str, np.ndarray]:
     """Every power term [W] of operating points solved by `powertrain_point` (in place, returned)."""
     r = c.params.vehicle.wheel_radius_m
-    j_m = c.inertias.motor_side_kg_m2
     w_m, t_m = pt["motor_speed_rad_s"], pt["motor_torque_nm"]
     w_wheel = speed_mps / r
     p_mech = t_m * w_m
     loss = c.motor_map.loss_w(w_m, t_m)
+    del accel_mps2, ratio  # the inertia and driveline terms were solved with the torques
     pt.update({
         "motor_power_mech_w": p_mech,
         "motor_loss_w": loss,
         "motor_power_elec_w": p_mech + loss,
-        "driveline_loss_w": driveline.driveline_loss_w(pt["gearbox_input_torque_nm"], w_m, c.eta),
-        "motor_side_inertia_power_w": np.where(ratio > 0.0, j_m * (accel_mps2 / r * ratio) * w_m, 0.0),
+        "driveline_loss_w": driveline.driveline_loss_w(pt["gearbox_input_torque_nm"], pt["gearbox_input_speed_rad_s"],
+                                                       c.eta),
         "friction_brake_loss_w": -pt["friction_brake_torque_nm"] * w_wheel,
         "wheel_power_w": pt["wheel_torque_nm"] * w_wheel,
     })
@@ -389,6 +408,16 @@ def repair_traces(c: Components, strategy: str, time_s: np.ndarray, speed_mps: n
     return u
 
 
+def _rotor_speeds(speeds_mps: np.ndarray, ratio: np.ndarray, r_m: float, dt_s: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rotor speed at the start and end of each interval: the end in the interval's gear, the start where the
+    previous interval ended (0 in neutral), so the motor makes up the jump of a gear change itself."""
+    ratio = np.broadcast_to(ratio, speeds_mps.shape[:-1] + (speeds_mps.shape[-1] - 1,))
+    w_end = speeds_mps[..., 1:] / r_m * ratio
+    w_start = np.concatenate([speeds_mps[..., :1] / r_m * ratio[..., :1], w_end[..., :-1]], axis=-1)
+    return w_start, w_end, dt_s
+
+
 def _intervals(time_s: np.ndarray, speed_mps: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """dt (N,), mean speed and acceleration ((..., N)) of speed samples (..., N+1)."""
     dt = np.diff(time_s)
@@ -421,10 +450,11 @@ def _evaluate(c: Components, cycle: Cycle, strategy: str, fr_scale: np.ndarray, 
         gear = select_gears(c, strategy, time_s, dt, v_ref, a_ref, t_ref, fr_scale)
     ratio = ratio_ref = ratio_of_gear[gear] * fr_scale
     regen_ok = np.ones_like(t_ref) if regen_scale is None else np.broadcast_to(regen_scale, t_ref.shape).astype(float)
-    ref = powertrain_point(c, v_ref, a_ref, t_ref, ratio, regen_allowed=regen_ok, with_losses=False)
+    speeds = np.broadcast_to(np.asarray(cycle.speed_mps, dtype=float), (k_rows, t.size))
+    ref = powertrain_point(c, v_ref, a_ref, t_ref, ratio, regen_allowed=regen_ok, with_losses=False,
+                           rotor=_rotor_speeds(speeds, ratio, r, dt))
     infeasible_ref = (ref["shortfall_torque_nm"] > SHORTFALL_TOL_NM) | (ref["overspeed"] & (v_ref > 0))
 
-    speeds = np.broadcast_to(np.asarray(cycle.speed_mps, dtype=float), (k_rows, t.size))
     v, a, t_w = np.broadcast_to(v_ref, (k_rows, v_ref.size)), np.broadcast_to(a_ref, (k_rows, v_ref.size)), t_ref
     pt = None  # the driven trace is the reference unless it is repaired below
     if repair and gears is None and infeasible_ref.any():
@@ -441,7 +471,7 @@ def _evaluate(c: Components, cycle: Cycle, strategy: str, fr_scale: np.ndarray, 
         t_w = wheel_force_demand_n(c, v, a, iv["grade"]) * r
         gear = select_gears(c, strategy, time_s, dt, v, a, t_w, fr_scale)
         ratio = ratio_of_gear[gear] * fr_scale
-        pt = powertrain_point(c, v, a, t_w, ratio, regen_allowed=regen_ok)
+        pt = powertrain_point(c, v, a, t_w, ratio, regen_allowed=regen_ok, rotor=_rotor_speeds(speeds, ratio, r, dt))
     if pt is None:
         pt = add_powers(c, dict(ref), v, a, ratio)
 
@@ -454,7 +484,9 @@ def _evaluate(c: Components, cycle: Cycle, strategy: str, fr_scale: np.ndarray, 
         rows = np.flatnonzero(refused.any(axis=1))
         regen_ok = np.where(refused, 0.0, regen_ok)
         v2, a2, t2 = (np.broadcast_to(x, t_w.shape)[rows] for x in (v, a, t_w))
-        sub = powertrain_point(c, v2, a2, t2, ratio[rows], regen_allowed=regen_ok[rows])
+        sub = powertrain_point(c, v2, a2, t2, ratio[rows], regen_allowed=regen_ok[rows],
+                               rotor=_rotor_speeds(np.broadcast_to(speeds, (t_w.shape[0], t.size))[rows], ratio[rows],
+                                                   r, dt))
         bsub = batt.simulate_power_profile(sub["motor_power_elec_w"], dt, c.battery, c.battery_limits, b.soc_initial)
         pt = {key: np.array(np.broadcast_to(val, t_w.shape)) for key, val in pt.items()}
         bt = {key: np.array(val) for key, val in bt.items()}

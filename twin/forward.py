@@ -46,6 +46,7 @@ from twin.physics.motor import torque_limit_nm
 from twin.physics.vehicle import wheel_side_mass_kg
 from twin.units import J_TO_WH, MPS_TO_KPH
 
+NEUTRAL_SPIN_DOWN_S = 1.0  # in neutral with no gear to come, the motor brings the rotor to rest in about this time
 STANDSTILL_MPS = 0.05  # below this the absorber's constant term and the brakes are smoothed to zero
 BRAKE_DECEL_MAX_MPS2 = 9.81  # friction brakes can decelerate the van at up to 1 g
 
@@ -265,6 +266,19 @@ def run_forward(params: VehicleParams, cycle: Cycle, scene: str | Path = "scenes
             t_fric = min(0.0, t_w_dem - t_w_mot)
             # the friction brakes only stop the van, never drive it backwards
             t_fric = max(t_fric, -m_total_eq * max(v, 0.0) * r_w / dt_c)
+        if not engaged:
+            # gearbox in neutral: the motor matches the rotor to the speed the next gear will need (an EV's
+            # active synchronisation; to rest when no gear follows), so the shift itself injects or removes
+            # almost no energy: the rotor's kinetic energy goes through the motor and the battery
+            if shift_until >= 0.0:
+                w_target = ratios[next_gear] * 0.5 * (float(qvel[v_wl]) + float(qvel[v_wr]))
+                t_left = max(shift_until - t, dt_c)
+            else:
+                w_target, t_left = 0.0, max(NEUTRAL_SPIN_DOWN_S, dt_c)
+            t_rev = j_m * (w_target - wm) / t_left
+            lim_up = env(wm, peak_t, peak_p, w_max)
+            lim_lo = env(wm, rpeak_t, rpeak_p, w_max) if rpeak_t > 0 else 0.0
+            t_m = min(max(t_rev, -lim_lo), lim_up)
         # driveline loss torque on the gearbox output (opposes rotation)
         if engaged and abs(wm) > 1e-6:
             alpha = (wm - wm_prev) / dt_c
