@@ -156,3 +156,12 @@ def test_compare_attribution_adds_up(van_params):
     assert res["difference_wh"] == pytest.approx(
         res["forward"]["energy_battery_net_wh"] - res["backward"]["energy_battery_net_wh"], rel=1e-12)
     assert abs(res["difference_pct"]) < 2.0
+
+
+def test_shifts_neither_inject_nor_remove_energy(ece_runs):
+    """With the rotor matched to the next gear in neutral, the synchroniser has next to nothing to do: over the
+    urban NEDC's 36 shifts it changes the kinetic energy by < 0.5 Wh, against 19 Wh for an ideal synchroniser
+    without matching (half the rotor energy 0.5 J w^2 at each shift)."""
+    s = ece_runs["forward"].summary
+    assert s["n_shifts"] > 30
+    assert abs(s["synchroniser_energy_wh"]) < 0.5
