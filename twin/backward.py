@@ -296,9 +296,7 @@ def repair_trace(c: Components, strategy: str, time_s: np.ndarray, speed_mps: np
         return np.asarray(speed_mps, dtype=float)
     table, m_eq = _net_force_tables(c, ratio_scale, float(np.max(speed_mps)))
     table, m_eq = table[0], m_eq[0]
-    rows = table.tolist()
-    inv_m = (1.0 / m_eq).tolist()
-    last = len(rows[0]) - 2
+    last = table.shape[-1] - 2
     v_ref = np.asarray(speed_mps, dtype=float).tolist()
     u = list(v_ref)
     n = len(v_ref) - 1
@@ -319,6 +317,9 @@ def repair_trace(c: Components, strategy: str, time_s: np.ndarray, speed_mps: np
             j = min(int(x * h), last)
             return best[j] + (x * h - j) * (best[j + 1] - best[j])
     else:
+        rows = table.tolist()
+        inv_m = (1.0 / m_eq).tolist()
+
         def accel(x: float, k: int) -> float:
             j = min(int(x * h), last)
             f = x * h - j
@@ -488,13 +489,16 @@ def _evaluate(c: Components, cycle: Cycle, strategy: str, fr_scale: np.ndarray, 
                                rotor=_rotor_speeds(np.broadcast_to(speeds, (t_w.shape[0], t.size))[rows], ratio[rows],
                                                    r, dt))
         bsub = batt.simulate_power_profile(sub["motor_power_elec_w"], dt, c.battery, c.battery_limits, b.soc_initial)
-        pt = {key: np.array(np.broadcast_to(val, t_w.shape)) for key, val in pt.items()}
-        bt = {key: np.array(val) for key, val in bt.items()}
-        for key, val in sub.items():
-            pt[key][rows] = val
-        for key in bt:
-            if bt[key].shape[:1] == (t_w.shape[0],):
-                bt[key][rows] = bsub[key]
+        if rows.size == t_w.shape[0]:  # every row was redone
+            pt, bt = sub, bsub
+        else:
+            pt = {key: np.array(np.broadcast_to(val, t_w.shape)) for key, val in pt.items()}
+            bt = {key: np.array(val) for key, val in bt.items()}
+            for key, val in sub.items():
+                pt[key][rows] = val
+            for key in bt:
+                if bt[key].shape[:1] == (t_w.shape[0],):
+                    bt[key][rows] = bsub[key]
     pt["speed_mps"] = v
     pt["accel_mps2"] = a
     pt["speed_samples_mps"] = speeds
