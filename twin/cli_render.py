@@ -129,7 +129,11 @@ def _settings(args: argparse.Namespace, scene_path: str | Path, run_start_s: flo
         if end is not None and end <= lo:
             raise TwinInputError(f"--end {end:g} s is before the start of the cycle ({lo:g} s)")
     video = Path(args.video)
-    check_writable_file(video, force=True)
+    out = getattr(args, "out", None)
+    if out and not video.parent.exists() and video.resolve().parent == Path(out).resolve():
+        pass  # the video goes into the run's --out folder, which is checked and created with the results
+    else:
+        check_writable_file(video, force=True)
     if video.suffix.lower() != ".mp4":
         raise TwinInputError(f"--video '{video}' must end in .mp4 (the video is H.264 in an MP4 file)")
     cameras, buf_w, buf_h = _scene_info(scene_path)

@@ -276,3 +276,16 @@ def test_cli_main_exit_code(tmp_path) -> None:  # noqa: ANN001
     if "render" not in choices:
         pytest.skip("`twin render` is not wired into twin/cli.py yet")
     assert cli.main(["render", str(tmp_path), "--video", str(tmp_path / "v.mp4")]) == 2
+
+
+def test_video_into_the_new_out_folder(tmp_path):
+    """`--out DIR --video DIR/run.mp4` works although DIR does not exist before the run."""
+    out = tmp_path / "new_run"
+    args = argparse.Namespace(video=str(out / "run.mp4"), out=str(out), model="forward", cycle=None, camera="side",
+                              size=(320, 180), fps=10.0, speedup=None, start=None, end=None, quality="draft",
+                              overlay=True, spin="realtime")
+    try:
+        cli_render.check_video_args(args, str(ROOT / "scenes" / "dyno.xml"))
+    except Exception as exc:  # a missing GL context is the only acceptable failure here
+        assert "OpenGL" in str(exc) or "GL" in str(exc), exc
+    assert not out.exists()
