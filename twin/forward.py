@@ -39,7 +39,7 @@ from twin.components import build_components
 from twin.config import VehicleParams
 from twin.cycles import Cycle
 from twin.errors import TwinInputError
-from twin.metrics import gtr15_drive_quality, j2951_metrics, trace_tolerance
+from twin.metrics import gtr15_drive_quality, j2951_metrics, tolerance_band_kmh, trace_tolerance
 from twin.physics import battery as batt
 from twin.physics import driveline, road_load
 from twin.physics.motor import torque_limit_nm
@@ -460,7 +460,7 @@ def _summary(p: VehicleParams, c: Any, cycle: Cycle, strategy: str, s: dict[str,
     tol = trace_tolerance(t, vr, v)
     behind = [e for e in tol["events"] if e["side"] == "low"]
     # seconds the van is below the band while at full power (it cannot follow there)
-    low = v < _band_low(t, vr)
+    low = v * MPS_TO_KPH < tolerance_band_kmh(t, vr * MPS_TO_KPH)[0]
     cannot = low & full_pedal
     j = j2951_metrics(t, vr, v, c.road.f0_n, c.road.f1_n_per_mps, c.road.f2_n_per_mps2, p.vehicle.mass_kg)
     dq = gtr15_drive_quality(j)
@@ -509,15 +509,6 @@ def _summary(p: VehicleParams, c: Any, cycle: Cycle, strategy: str, s: dict[str,
     }
     summary["warnings"] = _warnings(summary)
     return summary
-
-
-def _band_low(t: np.ndarray, vr: np.ndarray) -> np.ndarray:
-    """Lower edge of the GTR 15 band (min of the reference within +-1 s, minus 2 km/h) at the times t."""
-    dt = float(t[1] - t[0]) if len(t) > 1 else 1.0
-    w = max(1, int(round(1.0 / dt)))
-    pad = np.concatenate([np.full(w, vr[0]), vr, np.full(w, vr[-1])])
-    lo = np.min(np.lib.stride_tricks.sliding_window_view(pad, 2 * w + 1), axis=-1)
-    return lo - 2.0 / 3.6
 
 
 def _warnings(s: dict[str, Any]) -> list[str]:

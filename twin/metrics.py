@@ -316,6 +316,22 @@ def _sliding_extrema(x: np.ndarray, half_width: int) -> tuple[np.ndarray, np.nda
     return hi, lo
 
 
+def tolerance_band_kmh(time_s: np.ndarray, speed_ref_kmh: np.ndarray, band_kmh: float = 2.0,
+                       window_s: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """GTR 15 band on a (near-uniform) time base: the reference's min (max) within +-window_s, minus (plus)
+    band_kmh; the window is counted in samples of the mean step and cut at the ends of the trace.
+
+    Returns:
+        (lower, upper) edges [km/h], one per sample.
+    """
+    v = np.asarray(speed_ref_kmh, dtype=float)
+    t = np.asarray(time_s, dtype=float)
+    dt = float(t[-1] - t[0]) / (v.size - 1) if v.size > 1 else 0.0
+    half = int(round(window_s / dt)) if dt > 0 else 0
+    hi, lo = _sliding_extrema(v, half)
+    return lo - band_kmh, hi + band_kmh
+
+
 def _crossing_times(
     t_s: np.ndarray, excess: np.ndarray, starts: np.ndarray, stops: np.ndarray, step_s: float
 ) -> tuple[np.ndarray, np.ndarray]:

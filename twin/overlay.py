@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from twin.metrics import tolerance_band_kmh as metrics_band
 from twin.units import MPS_TO_KPH
 
 __all__ = [
@@ -151,15 +152,8 @@ def tolerance_band_kmh(time_s: np.ndarray, speed_ref_kmh: np.ndarray, band_kmh: 
     Returns:
         (lower, upper) edges [km/h]; the lower edge is not below 0.
     """
-    v = np.asarray(speed_ref_kmh, dtype=float)
-    n = v.size
-    if n < 2:
-        return np.maximum(v - band_kmh, 0.0), v + band_kmh
-    dt = float(time_s[-1] - time_s[0]) / (n - 1)
-    k = max(0, int(round(window_s / dt))) if dt > 0 else 0
-    padded_hi = np.pad(v, k, mode="edge")
-    win = np.lib.stride_tricks.sliding_window_view(padded_hi, 2 * k + 1)
-    return np.maximum(win.min(axis=1) - band_kmh, 0.0), win.max(axis=1) + band_kmh
+    lower, upper = metrics_band(time_s, speed_ref_kmh, band_kmh, window_s)  # the same band as the trace metrics
+    return np.maximum(lower, 0.0), upper
 
 
 # ------------------------------------------------------------------------------------------------

@@ -333,3 +333,16 @@ def test_trace_tolerance_bad_settings_raise() -> None:
         trace_tolerance(t_s, v_ref, v_ref, max_events=-1)
     with pytest.raises(TwinInputError, match="speed_mps"):
         trace_tolerance(t_s, v_ref, v_ref[:-1])
+
+
+def test_tolerance_band_against_a_plain_loop():
+    """Band edges = min/max of the reference within +-1 s (cut at the ends) -/+ 2 km/h, checked sample by sample."""
+    from twin.metrics import tolerance_band_kmh
+
+    rng = np.random.default_rng(5)
+    t = np.arange(0.0, 60.0, 0.05)
+    v = np.cumsum(rng.normal(0.0, 0.5, t.size)).clip(0.0)
+    lo, hi = tolerance_band_kmh(t, v)
+    for i in range(0, t.size, 37):
+        w = v[max(0, i - 20): i + 21]
+        assert lo[i] == w.min() - 2.0 and hi[i] == w.max() + 2.0
