@@ -9,23 +9,13 @@ repeated runs (after a warm-up run that reads the motor map).
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 
 import numpy as np
 
 import twin
 from twin.backward import sweep_backward
 
-
-def _median_s(fn, repeat: int) -> float:
-    fn()
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+from timing import times_s  # benchmarks/timing.py (the script's folder is on sys.path)
 
 
 def main() -> None:
@@ -36,11 +26,11 @@ def main() -> None:
     print(f"{'cycle':<8} {'run [ms]':>9}  (median of {args.repeat})")
     for name in ("nedc", "wltc1", "wltc2", "wltc3a", "wltc3b"):
         cyc = twin.load_cycle(name)
-        t = _median_s(lambda: twin.run_backward(p, cyc), args.repeat)
+        t = times_s(lambda: twin.run_backward(p, cyc), args.repeat)[0]
         print(f"{name:<8} {t * 1e3:>9.3f}")
     frs = np.linspace(3.0, 5.0, 100)
     cycles = [twin.load_cycle(n) for n in ("nedc", "wltc2", "wltc3b")]
-    t = _median_s(lambda: [sweep_backward(p, c, frs) for c in cycles], max(3, args.repeat // 10))
+    t = times_s(lambda: [sweep_backward(p, c, frs) for c in cycles], max(3, args.repeat // 10))[0]
     print(f"sweep 100 final ratios x 3 cycles (nedc, wltc2, wltc3b): {t:.3f} s (target <= 0.2 s)")
 
 

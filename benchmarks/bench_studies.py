@@ -12,9 +12,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
-import time
-from collections.abc import Callable
 
 import numpy as np
 
@@ -24,17 +21,7 @@ from twin.errors import TwinInputError
 from twin.executor import LocalExecutor, SerialExecutor
 from twin.studies import check_model, grades, range_test, sweep
 
-
-def _times_s(fn: Callable[[], object], repeat: int, warm_up: bool = True) -> tuple[float, float]:
-    """(median, min) wall time of `repeat` calls (after one warm-up call)."""
-    if warm_up:
-        fn()
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), min(times)
+from timing import times_s  # benchmarks/timing.py (the script's folder is on sys.path)
 
 
 def _bench_cycle(duration_s: float) -> Cycle:
@@ -56,21 +43,21 @@ def main() -> None:
 
     cycles = [twin.load_cycle(n) for n in ("nedc", "wltc2", "wltc3b")]
     frs = np.linspace(3.0, 5.0, 100)
-    t, t_min = _times_s(lambda: sweep.run_sweep(p, cycles, frs), args.repeat)
+    t, t_min = times_s(lambda: sweep.run_sweep(p, cycles, frs), args.repeat)
     print(f"backward sweep, 100 ratios x 3 cycles (nedc, wltc2, wltc3b): {t:.3f} s median, {t_min:.3f} s min "
           f"(target <= 0.2 s)")
 
     w3 = twin.load_cycle("wltc3b")
-    t, t_min = _times_s(lambda: grades.run_grades(p, w3, [4.3, 3.54], 80, 1, "paper", executor=SerialExecutor()),
+    t, t_min = times_s(lambda: grades.run_grades(p, w3, [4.3, 3.54], 80, 1, "paper", executor=SerialExecutor()),
                         args.repeat)
     print(f"backward grade study, 80 profiles x 2 ratios = 160 runs on wltc3b (paper generator, with the "
           f"profile generation and 2 flat runs): {t:.3f} s median, {t_min:.3f} s min (target <= 1 s)")
     prof, _ = grades.make_profiles(p, w3, [4.3, 3.54], 80, 1, "paper")
-    t, t_min = _times_s(lambda: grades._run_profiles("backward", p, w3, [4.3, 3.54], prof, 0, None,
+    t, t_min = times_s(lambda: grades._run_profiles("backward", p, w3, [4.3, 3.54], prof, 0, None,
                                                      "scenes/dyno.xml"), args.repeat)
     print(f"  of which the 160 runs alone: {t:.3f} s median ({t / 160 * 1e3:.2f} ms per run)")
 
-    t, t_min = _times_s(lambda: range_test.run_range(p, w3), args.repeat)
+    t, t_min = times_s(lambda: range_test.run_range(p, w3), args.repeat)
     print(f"range test on wltc3b, final ratio 4.3: {t:.3f} s median (target < 1 s)")
 
     try:
@@ -86,7 +73,7 @@ def main() -> None:
     for n in (1, 2):  # a fresh pool each time: its start-up is part of the cost
         def go(n: int = n) -> None:
             results[n] = sweep.run_sweep(p, [cyc], f_frs, executor=LocalExecutor(n, progress=False), **kw)
-        timings[n] = _times_s(go, args.forward_repeat, warm_up=False)[1]
+        timings[n] = times_s(go, args.forward_repeat, warm_up=False)[1]
     same = results[1]["cycles"] == results[2]["cycles"]
     print(f"forward sweep, {len(f_frs)} ratios on a {args.forward_duration_s:g} s trace (best of "
           f"{args.forward_repeat}): 1 process {timings[1]:.2f} s, 2 processes {timings[2]:.2f} s -> speed-up "
