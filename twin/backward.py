@@ -189,17 +189,16 @@ def _nearest_feasible(selected: np.ndarray, feasible_by_gear: np.ndarray) -> np.
 
 
 def _feasible_by_gear(c: Components, v: np.ndarray, a: np.ndarray, t_w: np.ndarray,
-                      ratios: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Whether each gear (leading axis) can deliver the wheel torque at each interval, and the
-    motor-torque shortfall there (lean: envelope check only, no losses)."""
+                      ratios: np.ndarray) -> np.ndarray:
+    """Whether each gear (leading axis) can deliver the wheel torque at each interval (lean: envelope
+    check only, no losses)."""
     p = c.params
     r = p.vehicle.wheel_radius_m
     w_m = v / r * ratios
     t_gb = driveline.input_torque_from_wheel_nm(np.maximum(t_w, 0.0), ratios, c.eta)
     t_m = c.inertias.motor_side_kg_m2 * a / r * ratios + t_gb
     t_up = c.drive_torque_limit_nm(w_m)
-    short = np.maximum(t_m - t_up, 0.0)
-    return (short <= SHORTFALL_TOL_NM) & (w_m <= p.motor.max_speed_rad_s), short
+    return (t_m - t_up <= SHORTFALL_TOL_NM) & (w_m <= p.motor.max_speed_rad_s)
 
 
 def select_gears(c: Components, strategy: str, time_s: np.ndarray, dt_s: np.ndarray, v: np.ndarray,
@@ -221,13 +220,13 @@ def select_gears(c: Components, strategy: str, time_s: np.ndarray, dt_s: np.ndar
         # kick-down: only where the scheduled gear cannot deliver, look at the other gears
         v2, a2 = np.broadcast_to(v, shape), np.broadcast_to(a, shape)
         ratio_sel = np.concatenate([[0.0], c.ratios])[sel] * final_ratio_scale
-        ok_sel, _ = _feasible_by_gear(c, v2, a2, wheel_torque_nm, ratio_sel)
+        ok_sel = _feasible_by_gear(c, v2, a2, wheel_torque_nm, ratio_sel)
         bad = ~ok_sel & moving
         if not bad.any():
             return np.where(moving, sel, 1)
         idx = np.nonzero(bad)
         sub_ratios = c.ratios[:, None] * np.broadcast_to(final_ratio_scale, shape)[idx][None, :]
-        feas_sub, _ = _feasible_by_gear(c, v2[idx][None], a2[idx][None], wheel_torque_nm[idx][None], sub_ratios)
+        feas_sub = _feasible_by_gear(c, v2[idx][None], a2[idx][None], wheel_torque_nm[idx][None], sub_ratios)
         out = np.array(sel)
         out[idx] = _nearest_feasible(sel[idx], feas_sub)
         return np.where(moving, out, 1)
@@ -510,6 +509,7 @@ def _evaluate(c: Components, cycle: Cycle, strategy: str, fr_scale: np.ndarray, 
     pt["reference_overspeed"] = ref["overspeed"] & (v_ref > 0)
     pt["reference_infeasible"] = infeasible_ref
     pt["reference_ratio"] = ratio_ref
+    pt["intervals"] = iv  # the reference intervals, for the summaries and the time series
     pt["regen_allowed"] = regen_ok
     for key in ("current_a", "voltage_v", "soc", "loss_w", "internal_power_w", "terminal_power_w", "feasible",
                 "over_current", "under_voltage", "over_voltage"):
@@ -521,7 +521,7 @@ def _summaries(c: Components, cycle: Cycle, pt: dict[str, np.ndarray], strategy:
                fr: np.ndarray) -> list[dict[str, Any]]:
     """Summary dict per final ratio (row of the (k, N) arrays)."""
     p = c.params
-    iv = cycle_intervals(cycle)
+    iv = pt["intervals"]
     dt = iv["dt_s"]
     v_ref = iv["speed_mps"]
     v = pt["speed_mps"]
@@ -649,7 +649,7 @@ def run_backward(params: VehicleParams, cycle: Cycle, gear_strategy: str | None 
         raise TwinInputError(f"gears: need one gear per interval ({len(cycle.time_s) - 1}), got {len(gears)}")
     pt = _evaluate(c, cycle, strategy, np.ones((1, 1)), repair=repair, gears=gears, regen_scale=regen_scale)
     summary = _summaries(c, cycle, pt, "given" if gears is not None else strategy, fr)[0]
-    iv = cycle_intervals(cycle)
+    iv = pt["intervals"]
     series = {"time_s": iv["time_s"], "dt_s": iv["dt_s"], "speed_ref_mps": iv["speed_mps"], "grade": iv["grade"]}
     for k, arr in pt.items():
         if isinstance(arr, np.ndarray) and arr.ndim == 2 and arr.shape[-1] == iv["dt_s"].size:
