@@ -525,3 +525,66 @@ def _warnings(s: dict[str, Any]) -> list[str]:
     if abs(s["audit_residual_pct"]) > 0.1:
         w.append(f"energy audit residual {s['audit_residual_pct']:.3f} % exceeds 0.1 %")
     return w
+
+
+def set_vehicle_speed(sim, params: VehicleParams, speed_mps: float) -> None:  # noqa: ANN001
+    """Put the van (and rollers) at a speed with every coupled joint consistent, gearbox in neutral,
+    rotor at rest (for coast-down tests)."""
+    import mujoco
+
+    from twin import names
+
+    m, d = sim.model, sim.data
+    r_w = params.vehicle.wheel_radius_m
+    w = speed_mps / r_w
+
+    def dof(name: str) -> int:
+        return int(m.joint(name).dofadr[0])
+
+    sim.disengage()
+    d.qvel[:] = 0.0
+    for j in names.DRIVEN_WHEEL_JOINTS:
+        d.qvel[dof(j)] = w
+    d.qvel[dof(names.DIFF_CARRIER)] = w
+    d.qvel[dof(names.GEARBOX_OUTPUT)] = w * params.driveline.final_drive_ratio
+    if sim.kind == "dyno":
+        for j in names.ROLLER_JOINTS:
+            d.qvel[dof(j)] = speed_mps / sim.roller_radius_m
+    else:
+        d.qvel[dof(names.CHASSIS_X)] = speed_mps
+        for j in (names.WHEEL_FL_SPIN, names.WHEEL_FR_SPIN):
+            d.qvel[dof(j)] = w
+    mujoco.mj_forward(m, d)
+
+
+def coastdown(params: VehicleParams, scene: str | Path = "scenes/dyno.xml", v0_kph: float = 100.0,
+              v1_kph: float = 20.0) -> dict[str, Any]:
+    """Coast down with the motor disconnected: the absorber alone decelerates the van.
+
+    Returns the simulated time from v0 to v1 (linear interpolation between control steps), the
+    equivalent mass the coasting van has in neutral, and the speed trace.
+    """
+    from twin.sim import DynoSim
+
+    c = build_components(params)
+    sim = DynoSim.from_scene(scene, params)
+    _speed_up(sim)
+    sim.reset()
+    set_vehicle_speed(sim, params, v0_kph / 3.6)
+    dt_c = params.simulation.control_dt_s
+    nsub = int(round(dt_c / sim.timestep_s))
+    v1 = v1_kph / 3.6
+    t, v = [0.0], [sim.vehicle_speed_mps()]
+    while v[-1] > v1 and t[-1] < 3600.0:
+        sim.set_absorber_force_n(-road_load.absorber_force_n(v[-1], c.road, STANDSTILL_MPS))
+        sim.step(nsub)
+        t.append(t[-1] + dt_c)
+        v.append(sim.vehicle_speed_mps())
+    tt, vv = np.array(t), np.array(v)
+    k = len(tt) - 1
+    t_hit = tt[k - 1] + (vv[k - 1] - v1) / (vv[k - 1] - vv[k]) * dt_c if k >= 1 else 0.0
+    r_w = params.vehicle.wheel_radius_m
+    i_fd = params.driveline.final_drive_ratio
+    m_eq = (params.vehicle.mass_kg * params.vehicle.mass_factor_wheels
+            + (c.inertias.gearbox_output_kg_m2 * i_fd**2 + c.inertias.carrier_kg_m2) / r_w**2)
+    return {"time_to_v1_s": float(t_hit), "m_eq_neutral_kg": float(m_eq), "time_s": tt, "speed_mps": vv}
