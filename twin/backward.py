@@ -181,7 +181,7 @@ def _nearest_feasible(selected: np.ndarray, feasible_by_gear: np.ndarray) -> np.
     n = feasible_by_gear.shape[0]
     g_idx = np.arange(1, n + 1).reshape((n,) + (1,) * (feasible_by_gear.ndim - 1))
     dist = np.abs(g_idx - selected[None]) + 0.1 * (g_idx > selected[None])
-    dist = np.where(feasible_by_gear, dist, np.inf)
+    dist[~feasible_by_gear] = np.inf
     best = np.argmin(dist, axis=0) + 1
     sel_ok = np.take_along_axis(feasible_by_gear, np.clip(selected - 1, 0, n - 1)[None], axis=0)[0]
     keep = (selected == 0) | sel_ok | ~feasible_by_gear.any(axis=0)
@@ -190,15 +190,22 @@ def _nearest_feasible(selected: np.ndarray, feasible_by_gear: np.ndarray) -> np.
 
 def _feasible_by_gear(c: Components, v: np.ndarray, a: np.ndarray, t_w: np.ndarray,
                       ratios: np.ndarray) -> np.ndarray:
-    """Whether each gear (leading axis) can deliver the wheel torque at each interval (lean: envelope
-    check only, no losses)."""
-    p = c.params
-    r = p.vehicle.wheel_radius_m
-    w_m = v / r * ratios
-    t_gb = driveline.input_torque_from_wheel_nm(np.maximum(t_w, 0.0), ratios, c.eta)
-    t_m = c.inertias.motor_side_kg_m2 * a / r * ratios + t_gb
-    t_up = c.drive_torque_limit_nm(w_m)
-    return (t_m - t_up <= SHORTFALL_TOL_NM) & (w_m <= p.motor.max_speed_rad_s)
+    """Whether each gear (overall ratios > 0, leading axis) can deliver the wheel torque at each interval
+    (lean: envelope check only, no losses).
+
+    The motor must give T = J_m a i / r + max(T_w, 0) / (i eta) at w = v i / r. Within the speed limit
+    the envelope is min(T_peak, P_peak / w), so T <= envelope is T <= T_peak and T w <= P_peak.
+    """
+    m = c.params.motor
+    r = c.params.vehicle.wheel_radius_m
+    tol = SHORTFALL_TOL_NM
+    w_m = (v / r) * ratios
+    t_m = (c.inertias.motor_side_kg_m2 / r * a) * ratios
+    t_m += (np.maximum(t_w, 0.0) / c.eta) / ratios
+    ok = t_m <= m.peak_torque_nm + tol
+    ok &= t_m * w_m <= m.peak_power_w + tol * w_m
+    ok &= w_m <= m.max_speed_rad_s
+    return ok
 
 
 def select_gears(c: Components, strategy: str, time_s: np.ndarray, dt_s: np.ndarray, v: np.ndarray,
@@ -216,20 +223,18 @@ def select_gears(c: Components, strategy: str, time_s: np.ndarray, dt_s: np.ndar
         return np.where(moving, int(strategy.split(":")[1]), 0)
     ratios = c.ratios.reshape((n,) + (1,) * len(shape)) * final_ratio_scale[None]
     if strategy == "schedule":
+        # the scheduled gear, with kick-down: where it cannot deliver, the nearest gear that can
         sel = np.broadcast_to(gearlib.schedule_gears_vectorised(v, c.schedule), shape)
-        # kick-down: only where the scheduled gear cannot deliver, look at the other gears
-        v2, a2 = np.broadcast_to(v, shape), np.broadcast_to(a, shape)
-        ratio_sel = np.concatenate([[0.0], c.ratios])[sel] * final_ratio_scale
-        ok_sel = _feasible_by_gear(c, v2, a2, wheel_torque_nm, ratio_sel)
-        bad = ~ok_sel & moving
-        if not bad.any():
+        ok = _feasible_by_gear(c, v, a, wheel_torque_nm, np.concatenate([[1.0], c.ratios])[sel] * final_ratio_scale)
+        bad = np.nonzero(~ok & moving)
+        if bad[0].size == 0:
             return np.where(moving, sel, 1)
-        idx = np.nonzero(bad)
-        sub_ratios = c.ratios[:, None] * np.broadcast_to(final_ratio_scale, shape)[idx][None, :]
-        feas_sub = _feasible_by_gear(c, v2[idx][None], a2[idx][None], wheel_torque_nm[idx][None], sub_ratios)
-        out = np.array(sel)
-        out[idx] = _nearest_feasible(sel[idx], feas_sub)
-        return np.where(moving, out, 1)
+        v2, a2 = np.broadcast_to(v, shape)[bad], np.broadcast_to(a, shape)[bad]
+        sub = _nearest_feasible(sel[bad], _feasible_by_gear(
+            c, v2, a2, wheel_torque_nm[bad], c.ratios[:, None] * np.broadcast_to(final_ratio_scale, shape)[bad]))
+        out = np.where(moving, sel, 1)
+        out[bad] = sub
+        return out
     elif strategy == "optimal":
         per = powertrain_point(c, v[None], a[None], wheel_torque_nm[None], np.broadcast_to(ratios, (n,) + shape))
         feasible = (per["shortfall_torque_nm"] <= SHORTFALL_TOL_NM) & ~per["overspeed"]
@@ -248,7 +253,7 @@ def select_gears(c: Components, strategy: str, time_s: np.ndarray, dt_s: np.ndar
     return np.where(moving, sel, 1)
 
 
-TABLE_STEP_MPS = 0.02  # speed resolution of the acceleration tables used by the trace repair
+TABLE_STEP_MPS = 0.05  # speed resolution of the full-power acceleration tables used by the trace repair [m/s]
 
 
 def _net_force_tables(c: Components, ratio_scale: np.ndarray | float, v_max_mps: float
@@ -269,6 +274,76 @@ def _net_force_tables(c: Components, ratio_scale: np.ndarray | float, v_max_mps:
     return table, m_eq
 
 
+A_MIN_MPS2 = 1e-9  # full-power accelerations below this count as this (at and above the top speed)
+
+
+def _full_power_time_table(accel_mps2: np.ndarray, step_mps: float) -> np.ndarray:
+    """Time to reach each grid speed u_j = j step from rest at full power [s], shape of `accel_mps2` (..., G).
+
+    The acceleration is linear in u on each cell (as the tables interpolate it), so each cell's time is
+    exact: the integral of du / (a0 + (a1 - a0) x / step) over the cell, step ln(a1/a0) / (a1 - a0).
+    Accelerations are floored at A_MIN_MPS2: at and above the top speed the time grows without bound.
+    """
+    a = np.maximum(accel_mps2, A_MIN_MPS2)
+    a0, d = a[..., :-1], np.diff(a, axis=-1)
+    flat = np.abs(d) <= 1e-9 * a0
+    cell = np.where(flat, step_mps / a0, step_mps * np.log(a[..., 1:] / a0) / np.where(flat, 1.0, d))
+    out = np.zeros(a.shape)
+    np.cumsum(cell, axis=-1, out=out[..., 1:])
+    return out
+
+
+def _grid_cell(accel_mps2: np.ndarray, cols: np.ndarray, step_mps: float) -> tuple[np.ndarray, np.ndarray]:
+    """Acceleration at the start of grid cells `cols` and its slope over the cell [1/s] (floored as in the table)."""
+    a0 = np.maximum(accel_mps2[..., cols], A_MIN_MPS2)
+    return a0, (np.maximum(accel_mps2[..., cols + 1], A_MIN_MPS2) - a0) / step_mps
+
+
+def repair_traces_exact(accel_mps2: np.ndarray, step_mps: float, time_s: np.ndarray,
+                        speed_mps: np.ndarray) -> np.ndarray:
+    """The driven trace where the van cannot follow, on a level road with one full-power law per row.
+
+    The law du/dt = a(u) (the largest acceleration at speed u, a table on the grid u_j = j step, linear in
+    each cell) has the invariant F(u) - t, where F is the time to reach u from rest at full power
+    (`_full_power_time_table`). Driving at full power from the first moment the trace asks for more,
+    never faster than the trace, until back on it (the rule of `repair_trace`) is then, in closed form,
+    psi = running minimum of phi = F(v_ref) - t, and the driven speed is F^-1(psi + t): below the trace
+    wherever psi < phi. No time stepping: the integration of each interval is exact.
+
+    Args:
+        accel_mps2: (k, G) full-power acceleration on the level per row (final ratio) and grid speed.
+        step_mps: grid step; time_s, speed_mps: reference samples (N+1).
+
+    Returns:
+        Driven speed samples (k, N+1), equal to the reference wherever the van follows it.
+    """
+    acc = np.atleast_2d(accel_mps2)
+    k_rows, g_size = acc.shape
+    t = np.asarray(time_s, dtype=float)
+    v_ref = np.asarray(speed_mps, dtype=float)
+    f_tab = _full_power_time_table(acc, step_mps)
+    j = np.minimum((v_ref / step_mps).astype(np.intp), g_size - 2)
+    x = v_ref - j * step_mps
+    a0, slope = _grid_cell(acc, j, step_mps)
+    z = slope * x / a0
+    small = np.abs(z) <= 1e-9
+    phi = f_tab[:, j] + np.where(small, x / a0, np.log1p(np.where(small, 0.0, z)) / np.where(small, 1.0, slope)) - t
+    psi = np.minimum.accumulate(phi, axis=1)
+    behind = psi < phi - 1e-9
+    u = np.tile(v_ref, (k_rows, 1))
+    for row in np.flatnonzero(behind.any(axis=1)).tolist():
+        cols = np.flatnonzero(behind[row])
+        tau = psi[row, cols] + t[cols]
+        jj = np.clip(np.searchsorted(f_tab[row], tau, side="right") - 1, 0, g_size - 2)
+        dtau = tau - f_tab[row, jj]
+        b0, sl = _grid_cell(acc[row], jj, step_mps)
+        zz = sl * dtau
+        tiny = np.abs(zz) <= 1e-9
+        dx = np.where(tiny, b0 * dtau, b0 * np.expm1(zz) / np.where(tiny, 1.0, sl))
+        u[row, cols] = np.minimum(jj * step_mps + np.clip(dx, 0.0, step_mps), v_ref[cols])
+    return u
+
+
 def repair_trace(c: Components, strategy: str, time_s: np.ndarray, speed_mps: np.ndarray,
                  grade_force_n: np.ndarray, infeasible: np.ndarray, ratio_scale: float) -> np.ndarray:
     """The speed trace the van actually drives where it cannot follow the reference.
@@ -278,7 +353,7 @@ def repair_trace(c: Components, strategy: str, time_s: np.ndarray, speed_mps: np
     prescribed one for 'nedc' / 'fixed:N', the best one otherwise), with a midpoint estimate of the
     acceleration over each interval, and never drives faster than the trace; once back on the trace
     it follows it again until the next infeasible interval. The largest acceleration at a speed comes
-    from tables of the motor envelope and road load per gear (`_net_force_tables`, 0.02 m/s steps).
+    from tables of the motor envelope and road load per gear (`_net_force_tables`, TABLE_STEP_MPS steps).
 
     Args:
         c: component models; strategy: resolved gear strategy.
@@ -424,13 +499,45 @@ def _intervals(time_s: np.ndarray, speed_mps: np.ndarray) -> tuple[np.ndarray, n
     return dt, 0.5 * (speed_mps[..., :-1] + speed_mps[..., 1:]), np.diff(speed_mps, axis=-1) / dt
 
 
+def _repair_speeds(c: Components, strategy: str, time_s: np.ndarray, speed_mps: np.ndarray,
+                   grade_force_n: np.ndarray, infeasible: np.ndarray, ratio_scale: np.ndarray) -> np.ndarray:
+    """Driven speed samples (k, N+1) of rows (final-ratio scales, (k,)) that cannot follow the reference.
+
+    On a level road with a free gear choice (or one fixed gear) the full-power law depends on the speed
+    alone and the closed form `repair_traces_exact` applies; prescribed NEDC gears and road grades
+    change the law from interval to interval, and the trace is stepped (`repair_trace(s)`, midpoint).
+    """
+    if strategy != "nedc" and not np.any(grade_force_n):
+        table, m_eq = _net_force_tables(c, ratio_scale, float(np.max(speed_mps)))
+        acc = table / m_eq[:, :, None]
+        acc = acc[:, int(strategy.split(":")[1])] if strategy.startswith("fixed:") else acc[:, 1:].max(axis=1)
+        return repair_traces_exact(acc, TABLE_STEP_MPS, time_s, speed_mps)
+    if ratio_scale.size == 1:
+        return repair_trace(c, strategy, time_s, speed_mps, grade_force_n, infeasible[0], float(ratio_scale[0]))[None]
+    return repair_traces(c, strategy, time_s, speed_mps, grade_force_n, infeasible, ratio_scale)
+
+
+def _patch(c: Components, pt: dict[str, np.ndarray], mask: np.ndarray, v: np.ndarray, a: np.ndarray,
+           t_w: np.ndarray, ratio: np.ndarray, regen_ok: np.ndarray, rotor: tuple) -> None:
+    """Solve the operating points again where `mask` (k, N) is set, in place in `pt`."""
+    idx = np.nonzero(mask)
+    shape = mask.shape
+    w_s, w_e, dt_s = (np.broadcast_to(x, shape)[idx] for x in rotor)
+    sub = powertrain_point(c, *(np.broadcast_to(x, shape)[idx] for x in (v, a, t_w, ratio, regen_ok)),
+                           rotor=(w_s, w_e, dt_s))
+    for key, val in sub.items():
+        pt[key][idx] = val
+
+
 def _evaluate(c: Components, cycle: Cycle, strategy: str, fr_scale: np.ndarray, repair: bool = True,
               gears: np.ndarray | None = None, regen_scale: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Whole backward pipeline on arrays of shape (k, N): k final ratios x N intervals.
 
-    1. the reference trace: demand, gears, and where the van cannot follow it;
-    2. (repair) rows that cannot follow get the trace they actually drive (`repair_trace`);
-    3. the powertrain and the battery on the driven trace.
+    1. the reference trace: demand, gears, operating points, and where the van cannot follow it;
+    2. (repair) rows that cannot follow get the trace they actually drive (`_repair_speeds`), and the
+       operating points are solved again where the trace or the gear changed;
+    3. the battery on the driven trace; where it refused charge (full, or at its voltage limit), those
+       intervals are solved again with the friction brakes taking the braking, and the battery once more.
     """
     p = c.params
     k_rows = fr_scale.shape[0]
@@ -439,65 +546,58 @@ def _evaluate(c: Components, cycle: Cycle, strategy: str, fr_scale: np.ndarray, 
     iv = cycle_intervals(cycle)
     dt, v_ref, a_ref = iv["dt_s"], iv["speed_mps"], iv["accel_mps2"]
     time_s = iv["time_s"]
+    shape = (k_rows, v_ref.size)
     ratio_of_gear = np.concatenate([[0.0], c.ratios])
-    f_grade = road_load.grade_force_n(p.vehicle.mass_kg, p.environment.gravity_mps2, iv["grade"])
 
     f_ref = wheel_force_demand_n(c, v_ref, a_ref, iv["grade"])
-    t_ref = np.broadcast_to(f_ref * r, (k_rows, v_ref.size))
+    t_ref = np.broadcast_to(f_ref * r, shape)
     if gears is not None:  # a given gear per interval (e.g. the gears a forward run used)
-        gear = np.broadcast_to(np.asarray(gears, dtype=int), t_ref.shape)
+        gear = np.broadcast_to(np.asarray(gears, dtype=int), shape)
     else:
         gear = select_gears(c, strategy, time_s, dt, v_ref, a_ref, t_ref, fr_scale)
     ratio = ratio_ref = ratio_of_gear[gear] * fr_scale
-    regen_ok = np.ones_like(t_ref) if regen_scale is None else np.broadcast_to(regen_scale, t_ref.shape).astype(float)
+    regen_ok = np.ones(shape) if regen_scale is None else np.array(np.broadcast_to(regen_scale, shape), dtype=float)
     speeds = np.broadcast_to(np.asarray(cycle.speed_mps, dtype=float), (k_rows, t.size))
-    ref = powertrain_point(c, v_ref, a_ref, t_ref, ratio, regen_allowed=regen_ok, with_losses=False,
-                           rotor=_rotor_speeds(speeds, ratio, r, dt))
-    infeasible_ref = (ref["shortfall_torque_nm"] > SHORTFALL_TOL_NM) | (ref["overspeed"] & (v_ref > 0))
+    rotor = _rotor_speeds(speeds, ratio, r, dt)
+    pt = powertrain_point(c, v_ref, a_ref, t_ref, ratio, regen_allowed=regen_ok, rotor=rotor)
+    pt = {key: val if val.shape == shape and val.flags.writeable and val.base is None
+          else np.array(np.broadcast_to(val, shape)) for key, val in pt.items()}  # own (k, N) arrays, to patch
+    short_ref = pt["shortfall_torque_nm"].copy()
+    over_ref = pt["overspeed"] & (v_ref > 0)
+    infeasible_ref = (short_ref > SHORTFALL_TOL_NM) | over_ref
 
-    v, a, t_w = np.broadcast_to(v_ref, (k_rows, v_ref.size)), np.broadcast_to(a_ref, (k_rows, v_ref.size)), t_ref
-    pt = None  # the driven trace is the reference unless it is repaired below
+    v, a, t_w = np.broadcast_to(v_ref, shape), np.broadcast_to(a_ref, shape), t_ref
     if repair and gears is None and infeasible_ref.any():
-        speeds = np.array(speeds)
         bad_rows = np.flatnonzero(infeasible_ref.any(axis=1))
-        if bad_rows.size == 1:
-            row = int(bad_rows[0])
-            speeds[row] = repair_trace(c, strategy, t, speeds[row], f_grade, infeasible_ref[row],
-                                       float(fr_scale[row, 0]))
-        else:
-            speeds[bad_rows] = repair_traces(c, strategy, t, speeds[0], f_grade, infeasible_ref[bad_rows],
-                                             fr_scale[bad_rows, 0])
-        _, v, a = _intervals(t, speeds)
-        t_w = wheel_force_demand_n(c, v, a, iv["grade"]) * r
-        gear = select_gears(c, strategy, time_s, dt, v, a, t_w, fr_scale)
-        ratio = ratio_of_gear[gear] * fr_scale
-        pt = powertrain_point(c, v, a, t_w, ratio, regen_allowed=regen_ok, rotor=_rotor_speeds(speeds, ratio, r, dt))
-    if pt is None:
-        pt = add_powers(c, dict(ref), v, a, ratio)
+        f_grade = road_load.grade_force_n(p.vehicle.mass_kg, p.environment.gravity_mps2, iv["grade"])
+        driven = np.array(speeds)
+        driven[bad_rows] = _repair_speeds(c, strategy, t, speeds[0], f_grade, infeasible_ref[bad_rows],
+                                          fr_scale[bad_rows, 0])
+        moved = driven != speeds  # samples off the reference
+        if moved.any():
+            speeds = driven
+            _, v, a = _intervals(t, speeds)
+            t_w = wheel_force_demand_n(c, v, a, iv["grade"]) * r
+            gear_ref = gear
+            gear = select_gears(c, strategy, time_s, dt, v, a, t_w, fr_scale)
+            ratio = ratio_of_gear[gear] * fr_scale
+            rotor = _rotor_speeds(speeds, ratio, r, dt)
+            # an interval changes with its own speeds or gear, and with the previous gear (its rotor start)
+            shifted = gear != gear_ref
+            redo = moved[:, :-1] | moved[:, 1:] | shifted
+            redo[:, 1:] |= shifted[:, :-1]
+            _patch(c, pt, redo, v, a, t_w, ratio, regen_ok, rotor)
 
     b = p.battery
-    bt = batt.simulate_power_profile(pt["motor_power_elec_w"], dt, c.battery, c.battery_limits, b.soc_initial)
+    dt_b = float(dt[0]) if dt.size and np.all(dt == dt[0]) else dt  # a uniform step as a scalar: the faster path
+    bt = batt.simulate_power_profile(pt["motor_power_elec_w"], dt_b, c.battery, c.battery_limits, b.soc_initial)
     refused = (bt["charge_accepted_fraction"] < 1.0) & (pt["motor_power_elec_w"] < 0.0) & (regen_ok > 0.0)
     if refused.any():
         # where the battery refused charge (at its maximum SOC or voltage) the friction brakes take
-        # that braking instead: redo those rows once with regeneration off at the refused steps
-        rows = np.flatnonzero(refused.any(axis=1))
+        # that braking instead: redo those intervals once with regeneration off, then the battery
         regen_ok = np.where(refused, 0.0, regen_ok)
-        v2, a2, t2 = (np.broadcast_to(x, t_w.shape)[rows] for x in (v, a, t_w))
-        sub = powertrain_point(c, v2, a2, t2, ratio[rows], regen_allowed=regen_ok[rows],
-                               rotor=_rotor_speeds(np.broadcast_to(speeds, (t_w.shape[0], t.size))[rows], ratio[rows],
-                                                   r, dt))
-        bsub = batt.simulate_power_profile(sub["motor_power_elec_w"], dt, c.battery, c.battery_limits, b.soc_initial)
-        if rows.size == t_w.shape[0]:  # every row was redone
-            pt, bt = sub, bsub
-        else:
-            pt = {key: np.array(np.broadcast_to(val, t_w.shape)) for key, val in pt.items()}
-            bt = {key: np.array(val) for key, val in bt.items()}
-            for key, val in sub.items():
-                pt[key][rows] = val
-            for key in bt:
-                if bt[key].shape[:1] == (t_w.shape[0],):
-                    bt[key][rows] = bsub[key]
+        _patch(c, pt, refused, v, a, t_w, ratio, regen_ok, rotor)
+        bt = batt.simulate_power_profile(pt["motor_power_elec_w"], dt_b, c.battery, c.battery_limits, b.soc_initial)
     pt["speed_mps"] = v
     pt["accel_mps2"] = a
     pt["speed_samples_mps"] = speeds
@@ -505,8 +605,8 @@ def _evaluate(c: Components, cycle: Cycle, strategy: str, fr_scale: np.ndarray, 
     pt["ratio"] = ratio
     pt["wheel_torque_demand_nm"] = t_w
     pt["wheel_power_demand_w"] = t_ref * (v_ref / r)
-    pt["reference_shortfall_torque_nm"] = ref["shortfall_torque_nm"]
-    pt["reference_overspeed"] = ref["overspeed"] & (v_ref > 0)
+    pt["reference_shortfall_torque_nm"] = short_ref
+    pt["reference_overspeed"] = over_ref
     pt["reference_infeasible"] = infeasible_ref
     pt["reference_ratio"] = ratio_ref
     pt["intervals"] = iv  # the reference intervals, for the summaries and the time series
@@ -550,15 +650,28 @@ def _summaries(c: Components, cycle: Cycle, pt: dict[str, np.ndarray], strategy:
     dist_km = (v * dt).sum(axis=-1) / 1000.0
     dist_ref_km = float((v_ref * dt).sum()) / 1000.0
     still_short = (pt["shortfall_torque_nm"] > SHORTFALL_TOL_NM * 1e3) | (pt["overspeed"] & (v > 0))
+    secs = lambda mask: (np.broadcast_to(mask, e_int.shape) * dt).sum(axis=-1)  # noqa: E731 - seconds flagged
+    # every per-row figure as one array over the rows, then plain floats for the dicts
+    rows = {
+        "e_dis": wh(np.maximum(e_int, 0.0)), "e_reg": wh(np.minimum(e_int, 0.0)),
+        "w_pos": wh(np.maximum(pt["wheel_power_w"], 0.0)), "w_neg": wh(np.minimum(pt["wheel_power_w"], 0.0)),
+        "d_pos": wh(np.maximum(pt["wheel_power_demand_w"], 0.0)), "term": wh(pt["battery_terminal_power_w"]),
+        "d_km": dist_km, "inf_s": secs(infeasible), "over_s": secs(pt["reference_overspeed"]),
+        "off_s": secs(off_trace), "still_s": secs(still_short), "lim_s": secs(batt_lim),
+        "short_kw": short_w.max(axis=-1, initial=0.0) / 1000.0,
+        "short_kmh_s": decel_deficit_kph_per_s.max(axis=-1, initial=0.0),
+        "behind_kmh": deficit_mps.max(axis=-1, initial=0.0) * MPS_TO_KPH,
+        "soc_end": (pt["battery_soc"][..., -1] if pt["battery_soc"].shape[-1]
+                    else np.full(fr.size, float(p.battery.soc_initial))),
+        "first": np.where(infeasible.any(axis=-1), iv["time_s"][np.argmax(infeasible, axis=-1)], np.nan),
+    }
+    rows.update({"t_" + name: val for name, val in terms.items()})
+    rows = {name: np.broadcast_to(val, fr.shape).tolist() for name, val in rows.items()}
     out = []
     for k in range(fr.size):
-        e_dis = float(wh(np.maximum(e_int[k], 0.0)))
-        e_reg = float(wh(np.minimum(e_int[k], 0.0)))
-        e_net = e_dis + e_reg
-        balance = sum(float(t[k]) for t in terms.values())
-        inf_k = infeasible[k]
-        first = float(iv["time_s"][inf_k][0]) if inf_k.any() else None
-        d_km = float(dist_km[k])
+        row = {name: val[k] for name, val in rows.items()}
+        e_dis, e_net, d_km = row["e_dis"], row["e_dis"] + row["e_reg"], row["d_km"]
+        balance = sum(row["t_" + name] for name in terms)
         summary = {
             "model": "backward",
             "cycle": cycle.name,
@@ -567,30 +680,30 @@ def _summaries(c: Components, cycle: Cycle, pt: dict[str, np.ndarray], strategy:
             "duration_s": float(cycle.duration_s),
             "distance_km": d_km,
             "distance_ref_km": dist_ref_km,
-            "energy_wheel_positive_wh": float(wh(np.maximum(pt["wheel_power_w"][k], 0.0))),
-            "energy_wheel_negative_wh": float(wh(np.minimum(pt["wheel_power_w"][k], 0.0))),
-            "energy_wheel_demand_positive_wh": float(wh(np.maximum(pt["wheel_power_demand_w"][k], 0.0))),
+            "energy_wheel_positive_wh": row["w_pos"],
+            "energy_wheel_negative_wh": row["w_neg"],
+            "energy_wheel_demand_positive_wh": row["d_pos"],
             "energy_battery_discharge_wh": e_dis,
-            "energy_battery_regen_wh": e_reg,
+            "energy_battery_regen_wh": row["e_reg"],
             "energy_battery_net_wh": e_net,
-            "energy_battery_terminal_net_wh": float(wh(pt["battery_terminal_power_w"][k])),
+            "energy_battery_terminal_net_wh": row["term"],
             "consumption_wh_per_km": e_net / d_km if d_km > 0 else float("nan"),
             "soc_start": float(p.battery.soc_initial),
-            "soc_end": float(pt["battery_soc"][k][-1]) if pt["battery_soc"].shape[-1] else float(p.battery.soc_initial),
-            "losses_wh": {name: float(terms[name][k]) for name in ("driveline", "motor", "battery", "friction_brake")},
-            "motor_side_inertia_wh": float(terms["motor_side_inertia"][k]),
+            "soc_end": row["soc_end"],
+            "losses_wh": {name: row["t_" + name] for name in ("driveline", "motor", "battery", "friction_brake")},
+            "motor_side_inertia_wh": row["t_motor_side_inertia"],
             "audit_residual_pct": 100.0 * (e_net - balance) / max(abs(e_dis), 1e-12),
             "trace": {
-                "infeasible_s": float(dt[inf_k].sum()),
-                "max_shortfall_kw": float(short_w[k].max(initial=0.0)) / 1000.0,
-                "max_shortfall_kmh_per_s": float(decel_deficit_kph_per_s[k].max(initial=0.0)),
-                "first_infeasible_s": first,
-                "overspeed_s": float(dt[pt["reference_overspeed"][k]].sum()),
-                "off_trace_s": float(dt[off_trace[k]].sum()),
-                "max_behind_kmh": float(deficit_mps[k].max(initial=0.0)) * MPS_TO_KPH,
+                "infeasible_s": row["inf_s"],
+                "max_shortfall_kw": row["short_kw"],
+                "max_shortfall_kmh_per_s": row["short_kmh_s"],
+                "first_infeasible_s": None if math.isnan(row["first"]) else row["first"],
+                "overspeed_s": row["over_s"],
+                "off_trace_s": row["off_s"],
+                "max_behind_kmh": row["behind_kmh"],
                 "distance_deficit_m": (dist_ref_km - d_km) * 1000.0,
-                "residual_shortfall_s": float(dt[still_short[k]].sum()),
-                "battery_limit_s": float(dt[batt_lim[k]].sum()),
+                "residual_shortfall_s": row["still_s"],
+                "battery_limit_s": row["lim_s"],
             },
         }
         summary["warnings"] = run_warnings(summary)

@@ -375,6 +375,26 @@ def _check_gear(gear: int, n_gears: int, what: str) -> int:
     return int(gear)
 
 
+def _schedule_gears_narrow(lo: np.ndarray, hi: np.ndarray, g0: int) -> np.ndarray:
+    """The hysteresis recursion g_i = clip(g_i-1, lo_i, hi_i) where every band holds at most two gears.
+
+    With hi - lo in {0, 1}, write g_i = lo_i + b_i. A sample either decides b_i by itself (a single-gear
+    band: 0; a two-gear band entered from a higher band: 1, from a lower band: 0) or keeps b_i-1 (a
+    two-gear band with the same lo as before); so b is a forward fill of the deciding samples.
+    """
+    two = hi > lo
+    prev_lo = np.empty_like(lo)
+    prev_lo[..., 1:] = lo[..., :-1]
+    prev_lo[..., 0] = lo[..., 0]
+    keep = two & (prev_lo == lo)
+    b_new = two & (prev_lo > lo)
+    keep[..., 0] = False  # the first sample decides from the initial gear
+    b_new[..., 0] = two[..., 0] & (g0 > lo[..., 0])
+    idx = np.where(keep, 0, np.arange(lo.shape[-1]))
+    np.maximum.accumulate(idx, axis=-1, out=idx)
+    return lo + np.take_along_axis(b_new, idx, axis=-1)
+
+
 def schedule_gears_vectorised(
     speed_mps: ArrayLike, schedule: ShiftSchedule = DEFAULT_SHIFT_SCHEDULE, initial_gear: int = 1
 ) -> np.ndarray:
@@ -400,6 +420,8 @@ def schedule_gears_vectorised(
         raise TwinInputError(f"speed_mps must be a 1-D trace (or 2-D: one trace per row), got shape {v.shape}")
     lo, hi = schedule.gear_range(v)
     n = lo.shape[-1]
+    if n and int((hi - lo).max()) <= 1:  # always so for a validated schedule (its bands do not overlap)
+        return _schedule_gears_narrow(lo, hi, g0)
     step = 1
     while step < n:
         # Element i holds the composite clip of samples (i-step, i]; fold in (i-2*step, i-step].

@@ -21,7 +21,7 @@ def regen_fade(speed_mps: ArrayLike, b: Braking) -> np.ndarray:
     v1, v0 = b.regen_fade_start_kph * KPH_TO_MPS, b.regen_fade_end_kph * KPH_TO_MPS
     if v1 <= v0:
         return (v >= v0).astype(float)
-    return np.clip((v - v0) / (v1 - v0), 0.0, 1.0)
+    return np.minimum(np.maximum((v - v0) / (v1 - v0), 0.0), 1.0)
 
 
 def regen_target_wheel_torque_nm(wheel_torque_nm: ArrayLike, speed_mps: ArrayLike, b: Braking) -> np.ndarray:

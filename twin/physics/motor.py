@@ -124,9 +124,12 @@ def torque_limit_nm(
     # limit governs, above w_max the value at w_max), times the taper (1 up to w_max): the same
     # two-branch equation in five array operations
     w_base = peak_power_w / peak_torque_nm
-    out = peak_power_w / np.clip(w, min(w_base, max_speed_rad_s), max_speed_rad_s)
+    out = np.maximum(w, min(w_base, max_speed_rad_s))
+    np.minimum(out, max_speed_rad_s, out=out)
+    np.divide(peak_power_w, out, out=out)
     np.minimum(out, peak_torque_nm, out=out)
-    out *= np.clip(1.0 - (w - max_speed_rad_s) / taper_rad_s, 0.0, 1.0)
+    if out.ndim == 0 or w.size and float(w.max()) > max_speed_rad_s:  # the taper is 1 up to w_max
+        out *= np.minimum(np.maximum(1.0 - (w - max_speed_rad_s) / taper_rad_s, 0.0), 1.0)
     return out if out.ndim else float(out)
 
 
@@ -417,9 +420,13 @@ def _bracket(grid: np.ndarray, x: np.ndarray, step: float | None = None) -> tupl
     ``x`` is clamped to ``[grid[0], grid[-1]]``; index ``i`` is in ``[0, n-2]`` and the fraction
     ``u = (x - grid[i]) / (grid[i+1] - grid[i])`` in ``[0, 1]``.
     """
-    xc = np.clip(x, grid[0], grid[-1])
+    xc = np.minimum(np.maximum(x, grid[0]), grid[-1])
     if step is not None:  # uniform grid (see _uniform_step): arithmetic instead of a search
-        i = np.minimum(((xc - grid[0]) / step).astype(np.intp), grid.size - 2)
+        pos = xc - grid[0]
+        pos *= 1.0 / step
+        i = np.minimum(pos.astype(np.intp), grid.size - 2)
+        pos -= i
+        return i, pos
     else:
         i = np.clip(np.searchsorted(grid, xc, side="right") - 1, 0, grid.size - 2)
     u = (xc - grid[i]) / (grid[i + 1] - grid[i])
@@ -645,19 +652,31 @@ class MotorMap:
         """
         w = np.asarray(speed_rad_s, dtype=float)
         t = np.asarray(torque_nm, dtype=float)
-        w, t = np.broadcast_arrays(w, t)
-        t = np.where(w < 0.0, -t, t)
+        if w.shape != t.shape:
+            w, t = np.broadcast_arrays(w, t)
+        if w.size and float(w.min()) < 0.0:
+            t = np.where(w < 0.0, -t, t)
+            w = np.abs(w)
         steps = self.__dict__.get("_steps")
         if steps is None:
             steps = (_uniform_step(self.speed_rad_s), _uniform_step(self.torque_nm))
             object.__setattr__(self, "_steps", steps)
-        i, u = _bracket(self.speed_rad_s, np.abs(w), steps[0])
+        i, u = _bracket(self.speed_rad_s, w, steps[0])
         j, v = _bracket(self.torque_nm, t, steps[1])
-        grid = self.loss_grid_w
-        out = (1.0 - u) * ((1.0 - v) * grid[i, j] + v * grid[i, j + 1]) + u * (
-            (1.0 - v) * grid[i + 1, j] + v * grid[i + 1, j + 1]
-        )
-        return out if out.ndim else float(out)
+        flat = self.loss_grid_w.reshape(-1)  # node (i, j) at i * n_t + j: one gather per corner
+        n_t = self.torque_nm.size
+        k = i * n_t
+        k += j
+        lo = flat.take(k)
+        lo *= 1.0 - v
+        lo += v * flat.take(k + 1)
+        k += n_t
+        hi = flat.take(k)
+        hi *= 1.0 - v
+        hi += v * flat.take(k + 1)
+        lo *= 1.0 - u
+        lo += u * hi
+        return lo if lo.ndim else float(lo)
 
     def loss_scalar_w(self, speed_rad_s: float, torque_nm: float) -> float:
         """`loss_w` for one point with plain floats (the time-stepping model calls it per step).
