@@ -64,15 +64,17 @@ the range never holds more than two gears. Below :data:`STANDSTILL_KPH`
 costs nothing. One step of the stateful rule is ``g = clip(g_prev, g_min(v), g_max(v))``.
 
 The vectorised form computes the same recursion without a Python loop over samples.
-Applying two clips one after the other gives a clip again:
-``clip(clip(x, a1, b1), a2, b2) = clip(x, clip(a1, a2, b2), clip(b1, a2, b2))``.
-So an inclusive prefix scan (Hillis-Steele: ceil(log2 n) numpy passes) gives, for
-each sample i, the range [A_i, B_i] with ``g_i = clip(initial_gear, A_i, B_i)``.
-The result is exact for any sequence of samples. A shortcut such as "the last
-forced gear (g_min == g_max), forward-filled and clipped to [g_min, g_max]" is
+Write g_i = g_min_i + b_i with b_i in {0, 1} (the range holds one or two gears). A
+one-gear range forces b_i = 0. A two-gear range entered from a range with a higher
+g_min gives b_i = 1 (the clip keeps the upper gear), from a lower g_min b_i = 0, and
+with the same g_min as the sample before it keeps b_{i-1}. So b is a forward fill of the
+samples that decide it: a running maximum of their indices and one gather, a handful of
+numpy passes. The result is exact for any sequence of samples. A shortcut such as "the
+last forced gear (g_min == g_max), forward-filled and clipped to [g_min, g_max]" is
 wrong when a sample jumps over a forced band. With the default thresholds, take
 0 -> 30 -> 45 -> 30 km/h: the loop gives 1, 2, 3, 3, and the shortcut gives
-1, 2, 3, 2. The tests check this case.
+1, 2, 3, 2 (here the last 30 km/h enters the {2, 3} range from {3, 4}: b = 1, gear 3).
+The tests check this case and random schedules against a plain loop.
 """
 
 from __future__ import annotations
@@ -419,18 +421,10 @@ def schedule_gears_vectorised(
     if v.ndim not in (1, 2):
         raise TwinInputError(f"speed_mps must be a 1-D trace (or 2-D: one trace per row), got shape {v.shape}")
     lo, hi = schedule.gear_range(v)
-    n = lo.shape[-1]
-    if n and int((hi - lo).max()) <= 1:  # always so for a validated schedule (its bands do not overlap)
-        return _schedule_gears_narrow(lo, hi, g0)
-    step = 1
-    while step < n:
-        # Element i holds the composite clip of samples (i-step, i]; fold in (i-2*step, i-step].
-        new_lo = np.clip(lo[..., :-step], lo[..., step:], hi[..., step:])
-        new_hi = np.clip(hi[..., :-step], lo[..., step:], hi[..., step:])
-        lo[..., step:] = new_lo
-        hi[..., step:] = new_hi
-        step *= 2
-    return np.clip(g0, lo, hi).astype(np.int64)
+    if lo.shape[-1] == 0:
+        return lo.astype(np.int64)
+    # ShiftSchedule's checks (down_k < up_k, down_k+1 > up_k) keep every band to one or two gears
+    return _schedule_gears_narrow(lo, hi, g0)
 
 
 class ScheduleShifter:

@@ -140,3 +140,50 @@ def test_shorter_ratio_saves_energy_on_urban_nedc(van_params):
     assert a["trace"]["infeasible_s"] == 0 and b["trace"]["infeasible_s"] == 0
     assert b["energy_wheel_positive_wh"] == pytest.approx(a["energy_wheel_positive_wh"], rel=1e-9)
     assert b["energy_battery_net_wh"] < a["energy_battery_net_wh"]
+
+
+def _driven_speeds_rk4(v_ref_mps, dt_s=1e-3):
+    """The speed samples the van drives on a 1 Hz trace (mass factor 1): each second, the trace's next
+    sample or, if it cannot get there, where full power in its best gear takes it (RK4, 1 ms steps),
+    written out from the Table 1 numbers and the chosen motor envelope (no project functions)."""
+    m, g, mu, rho, cd, area, r = 1370.0, 9.81, 0.015, 1.225, 0.436, 2.15, 0.29
+    ratios = [x * 4.3 for x in (3.636, 1.9641, 1.428, 1.0, 0.801)]
+    eta, t_peak, p_peak, w_max = 0.95 * 0.95, 137.5, 25920.0, 386.0
+
+    def accel(u):
+        best = -1e9
+        for i in ratios:
+            w = u * i / r
+            if w <= w_max:
+                t_m = t_peak if w * t_peak <= p_peak else p_peak / w
+                best = max(best, t_m * i * eta / r)
+        return (best - mu * m * g - 0.5 * rho * cd * area * u * u) / m
+
+    out = [float(v_ref_mps[0])]
+    for target in v_ref_mps[1:]:
+        u = out[-1]
+        for _ in range(int(round(1.0 / dt_s))):
+            k1 = accel(u)
+            k2 = accel(u + 0.5 * dt_s * k1)
+            k3 = accel(u + 0.5 * dt_s * k2)
+            k4 = accel(u + dt_s * k3)
+            u += dt_s / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        out.append(min(u, float(target)))
+    return np.array(out)
+
+
+def test_catch_up_is_full_power_until_back_on_the_trace(van_params, tmp_path):
+    """A trace that asks for 0 -> 90 km/h in 10 s, holds 90, brakes and again asks for 50 -> 100 km/h
+    in 5 s: where the van cannot follow it drives at full power until it is back on the trace. Driven
+    speed against a hand-written loop with RK4 (1 ms), 0.001 km/h (measured: 7e-5 km/h)."""
+    t = np.arange(0.0, 121.0)
+    v_kph = np.interp(t, [0, 10, 50, 60, 70, 75, 110, 120], [0, 90, 90, 50, 50, 100, 100, 0])
+    cyc = load_cycle(write_cycle_csv(tmp_path / "launch.csv", t, v_kph))
+    p = apply_overrides(van_params, UNIT_MASS_FACTOR)
+    res = run_backward(p, cyc, "schedule")
+    expected_kph = _driven_speeds_rk4(v_kph / 3.6) * 3.6
+    np.testing.assert_allclose(res.series["speed_mps"] * 3.6, 0.5 * (expected_kph[1:] + expected_kph[:-1]), atol=1e-3)
+    s = res.summary
+    behind = v_kph - expected_kph
+    assert s["trace"]["off_trace_s"] > 20 and behind.max() > 10.0  # the case is not trivial
+    assert s["trace"]["max_behind_kmh"] == pytest.approx(float(behind.max()), abs=1e-3)
