@@ -106,34 +106,35 @@ def powertrain_point(c: Components, speed_mps: np.ndarray, accel_mps2: np.ndarra
         achieved wheel torque, shortfall, and (with_losses) every power term [W].
     """
     p = c.params
+    m = p.motor
     r = p.vehicle.wheel_radius_m
     j_m = c.inertias.motor_side_kg_m2
     connected = ratio > 0.0
     w_wheel = speed_mps / r
     w_m = w_wheel * ratio
-    alpha_m = accel_mps2 / r * ratio
     t_target = braking.regen_target_wheel_torque_nm(wheel_torque_nm, speed_mps, p.braking)
     t_target = np.where(wheel_torque_nm < 0.0, t_target * regen_allowed, t_target)
     t_gb_des = driveline.input_torque_from_wheel_nm(t_target, ratio, c.eta)
     if rotor is None:
-        t_in = j_m * alpha_m
+        t_in = (j_m / r * accel_mps2) * ratio  # J alpha
         t_free = 0.0
         w_mot = w_m
     else:
         w_s, w_e, dt_s = rotor
-        p_rot = 0.5 * j_m * (w_e * w_e - w_s * w_s) / dt_s  # the rotor's kinetic-energy change per second
+        p_rot = (0.5 * j_m) * (w_e * w_e - w_s * w_s) / dt_s  # the rotor's kinetic-energy change per second
         w_rot = 0.5 * (w_s + w_e)
-        geared = connected & (w_m > 1e-9)
-        t_in = np.where(geared, p_rot / np.where(geared, w_m, 1.0), 0.0)
-        free = ~connected & (w_rot > 1e-9)
-        t_free = np.where(free, p_rot / np.where(free, w_rot, 1.0), 0.0)
+        t_in = np.divide(p_rot, w_m, out=np.zeros(np.broadcast(p_rot, w_m).shape), where=connected & (w_m > 1e-9))
+        t_free = np.divide(p_rot, w_rot, out=np.zeros(t_in.shape), where=~connected & (w_rot > 1e-9))
         w_mot = np.where(connected, w_m, w_rot)
     t_m_des = np.where(connected, t_in + t_gb_des, t_free)
     t_up = c.drive_torque_limit_nm(w_mot)
-    t_lo = -c.regen_torque_limit_nm(w_mot)
-    t_m = np.clip(t_m_des, t_lo, t_up)
+    if m.regen_peak_torque_nm == m.peak_torque_nm and m.regen_peak_power_w == m.peak_power_w:
+        t_lo = -t_up  # a symmetric machine: the same envelope generating
+    else:
+        t_lo = -c.regen_torque_limit_nm(w_mot)
+    t_m = np.minimum(np.maximum(t_m_des, t_lo), t_up)
     t_gb = np.where(connected, t_m - t_in, 0.0)
-    t_w_mot = np.where(connected, driveline.wheel_torque_from_input_nm(t_gb, ratio, c.eta), 0.0)
+    t_w_mot = driveline.wheel_torque_from_input_nm(t_gb, ratio, c.eta)  # 0 where disconnected (t_gb = 0)
     t_fric = braking.friction_brake_torque_nm(wheel_torque_nm, t_w_mot)
     t_ach = t_w_mot + t_fric
     out = {
@@ -354,6 +355,9 @@ def repair_trace(c: Components, strategy: str, time_s: np.ndarray, speed_mps: np
     acceleration over each interval, and never drives faster than the trace; once back on the trace
     it follows it again until the next infeasible interval. The largest acceleration at a speed comes
     from tables of the motor envelope and road load per gear (`_net_force_tables`, TABLE_STEP_MPS steps).
+    Used where the law changes along the trace (prescribed NEDC gears, road grades); on a level road with a
+    free gear choice `repair_traces_exact` gives the same rule in closed form (the midpoint estimate is
+    within about 0.04 km/h of it on WLTC-3b).
 
     Args:
         c: component models; strategy: resolved gear strategy.
