@@ -533,6 +533,25 @@ def _patch(c: Components, pt: dict[str, np.ndarray], mask: np.ndarray, v: np.nda
         pt[key][idx] = val
 
 
+def _regen_share_accepted(c: Components, pt: dict[str, np.ndarray], limited: np.ndarray, frac: np.ndarray,
+                          v: np.ndarray, t_w: np.ndarray, ratio: np.ndarray, regen_ok: np.ndarray) -> np.ndarray:
+    """`regen_ok` with, where `limited`, the share of the regenerative braking target whose electrical
+    power is the battery's accepted fraction `frac` of the power offered."""
+    idx = np.nonzero(limited)
+    shape = limited.shape
+    w_mot, t_m = pt["motor_speed_rad_s"][idx], pt["motor_torque_nm"][idx]
+    t_new = c.motor_map.generating_torque_for_power_nm(w_mot, pt["motor_power_elec_w"][idx] * frac[idx], t_m)
+    t_in = t_m - pt["gearbox_input_torque_nm"][idx]  # the rotor's inertia torque (t_gb = t_m - t_in)
+    r_i = np.broadcast_to(ratio, shape)[idx]
+    full = driveline.input_torque_from_wheel_nm(
+        braking.regen_target_wheel_torque_nm(np.broadcast_to(t_w, shape)[idx], np.broadcast_to(v, shape)[idx],
+                                             c.params.braking), r_i, c.eta)  # gearbox torque at share 1
+    share = np.divide(t_new - t_in, full, out=np.zeros_like(full), where=full < 0.0)
+    out = np.array(regen_ok, dtype=float)
+    out[idx] = np.minimum(np.maximum(share, 0.0), regen_ok[idx])
+    return out
+
+
 def _evaluate(c: Components, cycle: Cycle, strategy: str, fr_scale: np.ndarray, repair: bool = True,
               gears: np.ndarray | None = None, regen_scale: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Whole backward pipeline on arrays of shape (k, N): k final ratios x N intervals.
@@ -540,8 +559,9 @@ def _evaluate(c: Components, cycle: Cycle, strategy: str, fr_scale: np.ndarray, 
     1. the reference trace: demand, gears, operating points, and where the van cannot follow it;
     2. (repair) rows that cannot follow get the trace they actually drive (`_repair_speeds`), and the
        operating points are solved again where the trace or the gear changed;
-    3. the battery on the driven trace; where it refused charge (full, or at its voltage limit), those
-       intervals are solved again with the friction brakes taking the braking, and the battery once more.
+    3. the battery on the driven trace; where it takes less charge than offered (at its charge-current,
+       voltage or SOC limit), the regeneration is cut back to exactly what it takes (the friction brakes
+       brake the rest) and those intervals are solved again; the battery's solution stands.
     """
     p = c.params
     k_rows = fr_scale.shape[0]
@@ -595,13 +615,20 @@ def _evaluate(c: Components, cycle: Cycle, strategy: str, fr_scale: np.ndarray, 
     b = p.battery
     dt_b = float(dt[0]) if dt.size and np.all(dt == dt[0]) else dt  # a uniform step as a scalar: the faster path
     bt = batt.simulate_power_profile(pt["motor_power_elec_w"], dt_b, c.battery, c.battery_limits, b.soc_initial)
-    refused = (bt["charge_accepted_fraction"] < 1.0) & (pt["motor_power_elec_w"] < 0.0) & (regen_ok > 0.0)
-    if refused.any():
-        # where the battery refused charge (at its maximum SOC or voltage) the friction brakes take
-        # that braking instead: redo those intervals once with regeneration off, then the battery
-        regen_ok = np.where(refused, 0.0, regen_ok)
-        _patch(c, pt, refused, v, a, t_w, ratio, regen_ok, rotor)
-        bt = batt.simulate_power_profile(pt["motor_power_elec_w"], dt_b, c.battery, c.battery_limits, b.soc_initial)
+    frac = bt["charge_accepted_fraction"]
+    limited = (frac < 1.0) & (pt["motor_power_elec_w"] < 0.0) & (regen_ok > 0.0) & (ratio > 0.0)
+    if limited.any():
+        # where the battery takes less charge than offered (its current, voltage or SOC limit), the
+        # regeneration is cut back to what it takes and the friction brakes brake the rest: the motor
+        # torque that gives that electrical power (exact on the loss map), as a share of the regenerative
+        # target. The battery's currents are those it already found (the limit binds the same way).
+        regen_ok = _regen_share_accepted(c, pt, limited, frac, v, t_w, ratio, regen_ok)
+        p_acc = pt["motor_power_elec_w"][limited] * frac[limited]
+        _patch(c, pt, limited, v, a, t_w, ratio, regen_ok, rotor)
+        if not np.allclose(pt["motor_power_elec_w"][limited], p_acc, rtol=1e-9, atol=1e-6):
+            # a share clipped to [0, 1] (the rotor's own energy in a gear change): solve the battery again
+            bt = batt.simulate_power_profile(pt["motor_power_elec_w"], dt_b, c.battery, c.battery_limits,
+                                             b.soc_initial)
     pt["speed_mps"] = v
     pt["accel_mps2"] = a
     pt["speed_samples_mps"] = speeds
@@ -777,6 +804,11 @@ def run_backward(params: VehicleParams, cycle: Cycle, gear_strategy: str | None 
     return RunResult(series=series, summary=summary, params=params)
 
 
+SWEEP_BLOCK_SAMPLES = 48_000
+"""Rows x intervals that `sweep_backward` evaluates at once: 26 final ratios of a WLTC (about 0.4 MB per
+array). Measured on the 2-core VM, 100 ratios x 3 cycles: 0.24 s in one block, 0.19 s in blocks of 25-34."""
+
+
 def sweep_backward(params: VehicleParams, cycle: Cycle, final_ratios: np.ndarray,
                    gear_strategy: str | None = None, repair: bool = True) -> list[dict[str, Any]]:
     """Backward summaries for many final ratios at once, vectorised across the ratios."""
@@ -786,5 +818,10 @@ def sweep_backward(params: VehicleParams, cycle: Cycle, final_ratios: np.ndarray
     c = build_components(params)
     strategy = resolve_strategy(params, cycle, gear_strategy)
     scale = (fr / params.driveline.final_drive_ratio)[:, None]
-    pt = _evaluate(c, cycle, strategy, scale, repair=repair)
-    return _summaries(c, cycle, pt, strategy, fr)
+    # rows in blocks whose (rows x intervals) arrays stay in the CPU cache (each row is independent)
+    step = max(1, SWEEP_BLOCK_SAMPLES // max(1, len(cycle.time_s) - 1))
+    out: list[dict[str, Any]] = []
+    for lo in range(0, fr.size, step):
+        pt = _evaluate(c, cycle, strategy, scale[lo:lo + step], repair=repair)
+        out += _summaries(c, cycle, pt, strategy, fr[lo:lo + step])
+    return out

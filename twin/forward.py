@@ -257,7 +257,8 @@ def run_forward(params: VehicleParams, cycle: Cycle, scene: str | Path = "scenes
                 # (losses only make the electrical power larger: check them only if the shaft power exceeds the limit)
                 if t_m * wm < -p_chg_max and t_m * wm + loss_at(wm, t_m) < -p_chg_max:
                     # scale the regenerative torque back so that the electrical power fits
-                    t_m = _regen_torque_for_power(-p_chg_max, wm, t_m, loss_at)
+                    t_m = float(c.motor_map.generating_torque_for_power_nm(
+                        np.array([wm]), np.array([-p_chg_max]), np.array([t_m]))[0])
                 t_w_mot = t_m * i_tot / eta
             else:
                 t_m = 0.0
@@ -400,18 +401,6 @@ def _charge_power_limit_w(state: batt.BatteryState, p: batt.TremblayParams, lim:
     e = batt._ocv_scalar(state.it_ah, min(state.i_filt_a, 0.0) - 1e-9, p)  # noqa: SLF001
     i_max = min(lim.i_charge_max_a, max(0.0, (lim.v_max_v - e) / p.r_ohm))
     return (e + p.r_ohm * i_max) * i_max
-
-
-def _regen_torque_for_power(p_target_w: float, w: float, t_start: float, loss_at) -> float:  # noqa: ANN001
-    """The (negative) motor torque between t_start and 0 whose electrical power is p_target_w (<= 0)."""
-    lo, hi = t_start, 0.0
-    for _ in range(30):
-        mid = 0.5 * (lo + hi)
-        if mid * w + loss_at(w, mid) < p_target_w:
-            lo = mid
-        else:
-            hi = mid
-    return hi
 
 
 def _optimal_choice(shifter: gearlib.OptimalShifter, c: Any, v: float, f_ff: float, dt_c: float) -> int:

@@ -187,3 +187,16 @@ def test_catch_up_is_full_power_until_back_on_the_trace(van_params, tmp_path):
     behind = v_kph - expected_kph
     assert s["trace"]["off_trace_s"] > 20 and behind.max() > 10.0  # the case is not trivial
     assert s["trace"]["max_behind_kmh"] == pytest.approx(float(behind.max()), abs=1e-3)
+
+
+def test_regeneration_cut_back_to_the_charge_limit(van_params):
+    """Hard braking at speed on WLTC-3b offers more charge than the pack takes below its 140 V maximum:
+    there the motor regenerates exactly what the battery takes (terminal power = motor electrical power
+    at every step, 1e-9), the pack sits at its voltage limit, and the friction brakes take the rest."""
+    r = run_backward(van_params, load_cycle("wltc3b")).series
+    np.testing.assert_allclose(r["motor_power_elec_w"], r["battery_terminal_power_w"], rtol=1e-9, atol=1e-6)
+    cut = (r["regen_allowed"] > 0.0) & (r["regen_allowed"] < 1.0)
+    assert cut.sum() >= 5
+    np.testing.assert_allclose(r["battery_voltage_v"][cut], van_params.battery.max_voltage_v, rtol=1e-9)
+    assert np.all(r["battery_current_a"][cut] < 0.0)
+    assert np.all(r["friction_brake_loss_w"][cut] > 0.0)

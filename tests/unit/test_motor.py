@@ -307,3 +307,28 @@ def test_good_csv_baseline(tmp_path):
     m = MotorMap.from_csv(path)
     assert m.loss_grid_w.shape == (3, 3)
     assert m.loss_w(10.0, 0.0) == pytest.approx(21.0)
+
+
+def test_generating_torque_for_power_inverts_the_map():
+    """Cutting regeneration back to a given electrical power: P(T) = T w + L(w, T) hits the target, to
+    1e-9 W, and the torque agrees with a plain bisection on P written here (60 halvings) to 1e-9 N m."""
+    m = MotorMap.from_csv(SHIPPED_MAP)
+    rng = np.random.default_rng(7)
+    w = rng.uniform(20.0, MAX_SPEED_RAD_S, 400)
+    t_from = -rng.uniform(5.0, PEAK_TORQUE_NM, 400)
+    p_from = t_from * w + m.loss_w(w, t_from)
+    keep = p_from < 0.0
+    w, t_from, p_from = w[keep], t_from[keep], p_from[keep]
+    target = p_from * rng.uniform(0.0, 1.0, w.size)  # between the offered power and 0
+    t = m.generating_torque_for_power_nm(w, target, t_from)
+    assert np.all((t >= t_from) & (t <= 0.0))
+    np.testing.assert_allclose(t * w + m.loss_w(w, t), target, rtol=0.0, atol=1e-9)
+    for k in range(0, w.size, 37):
+        lo, hi = float(t_from[k]), 0.0
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if mid * w[k] + m.loss_scalar_w(float(w[k]), mid) < target[k]:
+                lo = mid
+            else:
+                hi = mid
+        assert t[k] == pytest.approx(hi, abs=1e-9)

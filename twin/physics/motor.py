@@ -678,6 +678,49 @@ class MotorMap:
         lo += u * hi
         return lo if lo.ndim else float(lo)
 
+    def generating_torque_for_power_nm(self, speed_rad_s: np.ndarray, power_w: np.ndarray,
+                                       torque_from_nm: np.ndarray) -> np.ndarray:
+        """The generating torque, between ``torque_from_nm`` (< 0) and 0, at which the electrical power
+        P(T) = T w + L(w, T) rises to ``power_w`` (the charge a battery accepts, regeneration cut back).
+
+        At a fixed speed the bilinear map is linear in T between torque nodes, so P(T) is piecewise
+        linear and the inverse is exact: walking up from ``torque_from_nm``, the first torque node with
+        P >= ``power_w`` bounds the segment that holds the crossing. P(0) = L(w, 0) >= 0, so for a
+        target in [P(torque_from_nm), 0] the crossing exists. Speeds w >= 0 (forward driving).
+
+        Args:
+            speed_rad_s: Shaft speed w >= 0 [rad/s], 1-D.
+            power_w: Target electrical power [W] (<= 0: generating), same shape.
+            torque_from_nm: The torque at which P is below the target (< 0) [N m], same shape.
+
+        Returns:
+            Torque [N m] in [torque_from_nm, 0] with P(T) = power_w (to rounding).
+        """
+        w = np.asarray(speed_rad_s, dtype=float)
+        target = np.asarray(power_w, dtype=float)
+        t0 = np.asarray(torque_from_nm, dtype=float)
+        if w.size == 0:
+            return t0.copy()
+        steps = self.__dict__.get("_steps")
+        if steps is None:
+            self.loss_w(0.0, 0.0)  # caches the grid steps
+            steps = self.__dict__["_steps"]
+        i, u = _bracket(self.speed_rad_s, w, steps[0])
+        grid = self.loss_grid_w
+        nodes = self.torque_nm[None, :]
+        p_nodes = (1.0 - u)[:, None] * grid[i] + u[:, None] * grid[i + 1] + nodes * w[:, None]  # (m, n_t)
+        p_from = t0 * w + self.loss_w(w, t0)
+        above = (nodes > t0[:, None]) & (nodes <= 0.0) & (p_nodes >= target[:, None])
+        j = np.argmax(above, axis=1)  # first node past the crossing
+        rows = np.arange(w.size)
+        t_hi, p_hi = self.torque_nm[j], p_nodes[rows, j]
+        prev_ok = (j > 0) & (self.torque_nm[np.maximum(j - 1, 0)] > t0)
+        t_lo = np.where(prev_ok, self.torque_nm[np.maximum(j - 1, 0)], t0)
+        p_lo = np.where(prev_ok, p_nodes[rows, np.maximum(j - 1, 0)], p_from)
+        span = p_hi - p_lo
+        frac = np.divide(target - p_lo, span, out=np.zeros_like(span), where=span > 0.0)
+        return t_lo + np.minimum(np.maximum(frac, 0.0), 1.0) * (t_hi - t_lo)
+
     def loss_scalar_w(self, speed_rad_s: float, torque_nm: float) -> float:
         """`loss_w` for one point with plain floats (the time-stepping model calls it per step).
 
