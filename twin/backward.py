@@ -657,7 +657,7 @@ def _summaries(c: Components, cycle: Cycle, pt: dict[str, np.ndarray], strategy:
     v_ref = iv["speed_mps"]
     v = pt["speed_mps"]
     r = p.vehicle.wheel_radius_m
-    wh = lambda x: (x * dt).sum(axis=-1) * J_TO_WH  # noqa: E731 - local integral helper
+    wh = lambda x: (x @ dt) * J_TO_WH  # noqa: E731 - local integral helper (one BLAS pass)
 
     infeasible = pt["reference_infeasible"]
     short_nm = np.maximum(pt["reference_shortfall_torque_nm"], 0.0)
@@ -678,10 +678,10 @@ def _summaries(c: Components, cycle: Cycle, pt: dict[str, np.ndarray], strategy:
         "battery": wh(pt["battery_loss_w"]),
         "friction_brake": wh(pt["friction_brake_loss_w"]),
     }
-    dist_km = (v * dt).sum(axis=-1) / 1000.0
-    dist_ref_km = float((v_ref * dt).sum()) / 1000.0
+    dist_km = (v @ dt) / 1000.0
+    dist_ref_km = float(v_ref @ dt) / 1000.0
     still_short = (pt["shortfall_torque_nm"] > SHORTFALL_TOL_NM * 1e3) | (pt["overspeed"] & (v > 0))
-    secs = lambda mask: (np.broadcast_to(mask, e_int.shape) * dt).sum(axis=-1)  # noqa: E731 - seconds flagged
+    secs = lambda mask: np.broadcast_to(mask, e_int.shape).astype(float) @ dt  # noqa: E731 - seconds flagged
     # every per-row figure as one array over the rows, then plain floats for the dicts
     rows = {
         "e_dis": wh(np.maximum(e_int, 0.0)), "e_reg": wh(np.minimum(e_int, 0.0)),
@@ -697,7 +697,10 @@ def _summaries(c: Components, cycle: Cycle, pt: dict[str, np.ndarray], strategy:
         "first": np.where(infeasible.any(axis=-1), iv["time_s"][np.argmax(infeasible, axis=-1)], np.nan),
     }
     rows.update({"t_" + name: val for name, val in terms.items()})
-    rows = {name: np.broadcast_to(val, fr.shape).tolist() for name, val in rows.items()}
+    table = np.empty((len(rows), fr.size))  # one block, one conversion to floats
+    for n_row, val in enumerate(rows.values()):
+        table[n_row] = val
+    rows = dict(zip(rows, table.tolist()))
     out = []
     for k in range(fr.size):
         row = {name: val[k] for name, val in rows.items()}
