@@ -254,7 +254,7 @@ def select_gears(c: Components, strategy: str, time_s: np.ndarray, dt_s: np.ndar
     return np.where(moving, sel, 1)
 
 
-TABLE_STEP_MPS = 0.05  # speed resolution of the full-power acceleration tables used by the trace repair [m/s]
+TABLE_STEP_MPS = 0.1  # speed resolution of the full-power acceleration tables used by the trace repair [m/s]
 
 
 def _net_force_tables(c: Components, ratio_scale: np.ndarray | float, v_max_mps: float
@@ -273,6 +273,23 @@ def _net_force_tables(c: Components, ratio_scale: np.ndarray | float, v_max_mps:
     table = f_avail - road_load.road_load_force_n(u, c.road)[None, None, :]
     m_eq = p.vehicle.mass_kg * p.vehicle.mass_factor_wheels + c.inertias.motor_side_kg_m2 * (ratios / r) ** 2
     return table, m_eq
+
+
+def _full_power_accel(c: Components, ratio_scale: np.ndarray, v_max_mps: float, gear: int | None) -> np.ndarray:
+    """Largest acceleration on a level road on the grid u_j = j TABLE_STEP_MPS up to v_max, per row (ratio
+    scale, (k,)): in the best gear (`gear` None) or in one gear. Shape (k, G). Same law as
+    `_net_force_tables`, for the gears that matter only."""
+    p = c.params
+    r = p.vehicle.wheel_radius_m
+    u = np.arange(0.0, v_max_mps + 2 * TABLE_STEP_MPS, TABLE_STEP_MPS)
+    gear_ratios = c.ratios if gear is None else c.ratios[gear - 1:gear]
+    ratios = gear_ratios[None, :, None] * ratio_scale[:, None, None]  # (k, g, 1)
+    m_eq = p.vehicle.mass_kg * p.vehicle.mass_factor_wheels + c.inertias.motor_side_kg_m2 * (ratios / r) ** 2
+    f_avail = c.drive_torque_limit_nm(u * (1.0 / r) * ratios)
+    f_avail *= ratios * (c.eta / r)
+    f_avail -= road_load.road_load_force_n(u, c.road)
+    f_avail /= m_eq
+    return f_avail.max(axis=1)
 
 
 A_MIN_MPS2 = 1e-9  # full-power accelerations below this count as this (at and above the top speed)
@@ -332,16 +349,24 @@ def repair_traces_exact(accel_mps2: np.ndarray, step_mps: float, time_s: np.ndar
     psi = np.minimum.accumulate(phi, axis=1)
     behind = psi < phi - 1e-9
     u = np.tile(v_ref, (k_rows, 1))
-    for row in np.flatnonzero(behind.any(axis=1)).tolist():
-        cols = np.flatnonzero(behind[row])
-        tau = psi[row, cols] + t[cols]
-        jj = np.clip(np.searchsorted(f_tab[row], tau, side="right") - 1, 0, g_size - 2)
-        dtau = tau - f_tab[row, jj]
-        b0, sl = _grid_cell(acc[row], jj, step_mps)
-        zz = sl * dtau
-        tiny = np.abs(zz) <= 1e-9
-        dx = np.where(tiny, b0 * dtau, b0 * np.expm1(zz) / np.where(tiny, 1.0, sl))
-        u[row, cols] = np.minimum(jj * step_mps + np.clip(dx, 0.0, step_mps), v_ref[cols])
+    rows, cols = np.nonzero(behind)
+    if rows.size == 0:
+        return u
+    tau = psi[rows, cols] + t[cols]
+    # every row's table in one sorted array: capped just above the largest tau (larger values are never
+    # looked up) and row k offset by k (cap + 1), the rows stay apart and in order
+    cap = float(tau.max()) + 1.0
+    offset = np.arange(k_rows) * (cap + 1.0)
+    flat = (np.minimum(f_tab, cap) + offset[:, None]).ravel()
+    jj = np.searchsorted(flat, tau + offset[rows], side="right") - 1 - rows * g_size
+    jj = np.minimum(np.maximum(jj, 0), g_size - 2)
+    dtau = tau - f_tab[rows, jj]
+    b0 = np.maximum(acc[rows, jj], A_MIN_MPS2)
+    sl = (np.maximum(acc[rows, jj + 1], A_MIN_MPS2) - b0) / step_mps
+    zz = sl * dtau
+    tiny = np.abs(zz) <= 1e-9
+    dx = np.where(tiny, b0 * dtau, b0 * np.expm1(zz) / np.where(tiny, 1.0, sl))
+    u[rows, cols] = np.minimum(jj * step_mps + np.minimum(np.maximum(dx, 0.0), step_mps), v_ref[cols])
     return u
 
 
@@ -512,9 +537,8 @@ def _repair_speeds(c: Components, strategy: str, time_s: np.ndarray, speed_mps: 
     change the law from interval to interval, and the trace is stepped (`repair_trace(s)`, midpoint).
     """
     if strategy != "nedc" and not np.any(grade_force_n):
-        table, m_eq = _net_force_tables(c, ratio_scale, float(np.max(speed_mps)))
-        acc = table / m_eq[:, :, None]
-        acc = acc[:, int(strategy.split(":")[1])] if strategy.startswith("fixed:") else acc[:, 1:].max(axis=1)
+        gear = int(strategy.split(":")[1]) if strategy.startswith("fixed:") else None
+        acc = _full_power_accel(c, ratio_scale, float(np.max(speed_mps)), gear)
         return repair_traces_exact(acc, TABLE_STEP_MPS, time_s, speed_mps)
     if ratio_scale.size == 1:
         return repair_trace(c, strategy, time_s, speed_mps, grade_force_n, infeasible[0], float(ratio_scale[0]))[None]

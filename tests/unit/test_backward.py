@@ -175,7 +175,7 @@ def _driven_speeds_rk4(v_ref_mps, dt_s=1e-3):
 def test_catch_up_is_full_power_until_back_on_the_trace(van_params, tmp_path):
     """A trace that asks for 0 -> 90 km/h in 10 s, holds 90, brakes and again asks for 50 -> 100 km/h
     in 5 s: where the van cannot follow it drives at full power until it is back on the trace. Driven
-    speed against a hand-written loop with RK4 (1 ms), 0.001 km/h (measured: 7e-5 km/h)."""
+    speed against a hand-written loop with RK4 (1 ms), 0.001 km/h (measured: 3e-4 km/h with the 0.1 m/s table)."""
     t = np.arange(0.0, 121.0)
     v_kph = np.interp(t, [0, 10, 50, 60, 70, 75, 110, 120], [0, 90, 90, 50, 50, 100, 100, 0])
     cyc = load_cycle(write_cycle_csv(tmp_path / "launch.csv", t, v_kph))
