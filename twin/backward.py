@@ -311,52 +311,26 @@ def _full_power_time_table(accel_mps2: np.ndarray, step_mps: float) -> np.ndarra
     return out
 
 
-def _grid_cell(accel_mps2: np.ndarray, cols: np.ndarray, step_mps: float) -> tuple[np.ndarray, np.ndarray]:
-    """Acceleration at the start of grid cells `cols` and its slope over the cell [1/s] (floored as in the table)."""
-    a0 = np.maximum(accel_mps2[..., cols], A_MIN_MPS2)
-    return a0, (np.maximum(accel_mps2[..., cols + 1], A_MIN_MPS2) - a0) / step_mps
-
-
-def repair_traces_exact(accel_mps2: np.ndarray, step_mps: float, time_s: np.ndarray,
-                        speed_mps: np.ndarray) -> np.ndarray:
-    """The driven trace where the van cannot follow, on a level road with one full-power law per row.
-
-    The law du/dt = a(u) (the largest acceleration at speed u, a table on the grid u_j = j step, linear in
-    each cell) has the invariant F(u) - t, where F is the time to reach u from rest at full power
-    (`_full_power_time_table`). Driving at full power from the first moment the trace asks for more,
-    never faster than the trace, until back on it (the rule of `repair_trace`) is then, in closed form,
-    psi = running minimum of phi = F(v_ref) - t, and the driven speed is F^-1(psi + t): below the trace
-    wherever psi < phi. No time stepping: the integration of each interval is exact.
-
-    Args:
-        accel_mps2: (k, G) full-power acceleration on the level per row (final ratio) and grid speed.
-        step_mps: grid step; time_s, speed_mps: reference samples (N+1).
-
-    Returns:
-        Driven speed samples (k, N+1), equal to the reference wherever the van follows it.
-    """
-    acc = np.atleast_2d(accel_mps2)
-    k_rows, g_size = acc.shape
-    t = np.asarray(time_s, dtype=float)
-    v_ref = np.asarray(speed_mps, dtype=float)
-    f_tab = _full_power_time_table(acc, step_mps)
-    j = np.minimum((v_ref / step_mps).astype(np.intp), g_size - 2)
-    x = v_ref - j * step_mps
-    a0, slope = _grid_cell(acc, j, step_mps)
+def _time_at(f_tab: np.ndarray, acc: np.ndarray, step_mps: float, rows: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """F(v): the full-power time from rest to speed v (>= 0) in table `rows` of `f_tab`/`acc` (tables, G),
+    exact inside the grid cell (the acceleration is linear there). `rows` and `v` broadcast together."""
+    g_size = f_tab.shape[-1]
+    j = np.minimum((v * (1.0 / step_mps)).astype(np.intp), g_size - 2)
+    x = v - j * step_mps
+    a0 = np.maximum(acc[rows, j], A_MIN_MPS2)
+    slope = (np.maximum(acc[rows, j + 1], A_MIN_MPS2) - a0) / step_mps
     z = slope * x / a0
     small = np.abs(z) <= 1e-9
-    phi = f_tab[:, j] + np.where(small, x / a0, np.log1p(np.where(small, 0.0, z)) / np.where(small, 1.0, slope)) - t
-    psi = np.minimum.accumulate(phi, axis=1)
-    behind = psi < phi - 1e-9
-    u = np.tile(v_ref, (k_rows, 1))
-    rows, cols = np.nonzero(behind)
-    if rows.size == 0:
-        return u
-    tau = psi[rows, cols] + t[cols]
-    # every row's table in one sorted array: capped just above the largest tau (larger values are never
-    # looked up) and row k offset by k (cap + 1), the rows stay apart and in order
+    return f_tab[rows, j] + np.where(small, x / a0, np.log1p(np.where(small, 0.0, z)) / np.where(small, 1.0, slope))
+
+
+def _speed_at(f_tab: np.ndarray, acc: np.ndarray, step_mps: float, rows: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """F^-1(tau): the speed reached from rest after full-power time tau, in table `rows` (1-D pairs)."""
+    n_tab, g_size = f_tab.shape
+    # every table in one sorted array: capped just above the largest tau (larger values are never looked
+    # up) and table k offset by k (cap + 1), the tables stay apart and in order
     cap = float(tau.max()) + 1.0
-    offset = np.arange(k_rows) * (cap + 1.0)
+    offset = np.arange(n_tab) * (cap + 1.0)
     flat = (np.minimum(f_tab, cap) + offset[:, None]).ravel()
     jj = np.searchsorted(flat, tau + offset[rows], side="right") - 1 - rows * g_size
     jj = np.minimum(np.maximum(jj, 0), g_size - 2)
@@ -366,7 +340,77 @@ def repair_traces_exact(accel_mps2: np.ndarray, step_mps: float, time_s: np.ndar
     zz = sl * dtau
     tiny = np.abs(zz) <= 1e-9
     dx = np.where(tiny, b0 * dtau, b0 * np.expm1(zz) / np.where(tiny, 1.0, sl))
-    u[rows, cols] = np.minimum(jj * step_mps + np.minimum(np.maximum(dx, 0.0), step_mps), v_ref[cols])
+    return jj * step_mps + np.minimum(np.maximum(dx, 0.0), step_mps)
+
+
+def repair_traces_exact(accel_mps2: np.ndarray, step_mps: float, time_s: np.ndarray, speed_mps: np.ndarray,
+                        law: np.ndarray | None = None) -> np.ndarray | None:
+    """The driven trace where the van cannot follow, on a level road, in closed form.
+
+    Under one full-power law du/dt = a(u) (a table on the grid u_j = j step, linear in each cell) F(u) - t
+    is constant, F the time to reach u from rest at full power (`_full_power_time_table`). Driving at
+    full power from the first moment the trace asks for more, never faster than the trace, until back on
+    it (the rule of `repair_trace`) is then psi = running minimum of phi = F(v_ref) - t, and the driven
+    speed F^-1(psi + t), below the trace wherever psi < phi. The integration of each interval is exact.
+    Where the law changes with time (`law`: the prescribed gear of each interval), the same holds in each
+    run of intervals under one law, the driven speed carried from one run into the next.
+
+    Args:
+        accel_mps2: (k, G) full-power acceleration per row (final ratio) and grid speed, or (k, L, G) for
+            L laws (e.g. one per gear, 0 = neutral).
+        step_mps: grid step; time_s, speed_mps: reference samples (N+1).
+        law: (N,) the law of each interval, for (k, L, G) tables.
+
+    Returns:
+        Driven speed samples (k, N+1), equal to the reference wherever the van follows it; None where the
+        van would enter a run behind the trace under a law that cannot accelerate it there (neutral, or
+        a gear above its top speed): the caller steps that trace instead.
+    """
+    acc = np.asarray(accel_mps2, dtype=float)
+    if acc.ndim == 2:
+        acc, law = acc[:, None, :], np.zeros(len(speed_mps) - 1, dtype=np.intp)
+    k_rows, n_laws, g_size = acc.shape
+    acc = acc.reshape(k_rows * n_laws, g_size)
+    f_tab = _full_power_time_table(acc, step_mps)
+    t = np.asarray(time_s, dtype=float)
+    v_ref = np.asarray(speed_mps, dtype=float)
+    u = np.tile(v_ref, (k_rows, 1))
+    base = (np.arange(k_rows) * n_laws)[:, None]  # table of law g for row k: k n_laws + g
+    n = law.size
+    edges = np.flatnonzero(np.diff(law)) + 1
+    starts = np.concatenate([[0], edges]).astype(np.intp)
+    ends = np.concatenate([edges, [n]]).astype(np.intp)
+    if n_laws > 1:  # runs in which some row cannot follow its law (phi rises across an interval)
+        tab = base + law[None, :]
+        rise = _time_at(f_tab, acc, step_mps, tab, v_ref[None, 1:]) - t[1:] \
+            > _time_at(f_tab, acc, step_mps, tab, v_ref[None, :-1]) - t[:-1] + 1e-9
+        trouble = np.logical_or.reduceat(rise.any(axis=0), starts)
+    else:
+        trouble = np.ones(1, dtype=bool)
+    behind = np.zeros(k_rows, dtype=bool)
+    b = 0
+    n_runs = starts.size
+    while b < n_runs:
+        if not behind.any():
+            nxt = np.flatnonzero(trouble[b:])
+            if nxt.size == 0:
+                break
+            b += int(nxt[0])
+        k0, k1 = int(starts[b]), int(ends[b])
+        tab = base[:, 0] + int(law[k0])  # (k,)
+        if behind.any() and np.any(acc[tab[behind], np.minimum((u[behind, k0] / step_mps).astype(np.intp),
+                                                               g_size - 1)] <= A_MIN_MPS2):
+            return None
+        psi0 = _time_at(f_tab, acc, step_mps, tab, u[:, k0]) - t[k0]
+        phi = _time_at(f_tab, acc, step_mps, tab[:, None], v_ref[None, k0 + 1:k1 + 1]) - t[k0 + 1:k1 + 1]
+        psi = np.minimum(np.minimum.accumulate(phi, axis=1), psi0[:, None])
+        late = psi < phi - 1e-9
+        if late.any():
+            rr, cc = np.nonzero(late)
+            cols = cc + k0 + 1
+            u[rr, cols] = np.minimum(_speed_at(f_tab, acc, step_mps, tab[rr], psi[rr, cc] + t[cols]), v_ref[cols])
+        behind = late[:, -1]
+        b += 1
     return u
 
 
@@ -532,14 +576,22 @@ def _repair_speeds(c: Components, strategy: str, time_s: np.ndarray, speed_mps: 
                    grade_force_n: np.ndarray, infeasible: np.ndarray, ratio_scale: np.ndarray) -> np.ndarray:
     """Driven speed samples (k, N+1) of rows (final-ratio scales, (k,)) that cannot follow the reference.
 
-    On a level road with a free gear choice (or one fixed gear) the full-power law depends on the speed
-    alone and the closed form `repair_traces_exact` applies; prescribed NEDC gears and road grades
-    change the law from interval to interval, and the trace is stepped (`repair_trace(s)`, midpoint).
+    On a level road the closed form `repair_traces_exact` applies: one full-power law (the best gear, or
+    one fixed gear), or the prescribed NEDC gear's law run by run. Road grades change the law from
+    interval to interval, and the trace is stepped (`repair_trace(s)`, midpoint); so is a trace that would
+    enter neutral behind the trace.
     """
-    if strategy != "nedc" and not np.any(grade_force_n):
-        gear = int(strategy.split(":")[1]) if strategy.startswith("fixed:") else None
-        acc = _full_power_accel(c, ratio_scale, float(np.max(speed_mps)), gear)
-        return repair_traces_exact(acc, TABLE_STEP_MPS, time_s, speed_mps)
+    if not np.any(grade_force_n):
+        v_top = float(np.max(speed_mps))
+        if strategy != "nedc":
+            gear = int(strategy.split(":")[1]) if strategy.startswith("fixed:") else None
+            return repair_traces_exact(_full_power_accel(c, ratio_scale, v_top, gear), TABLE_STEP_MPS, time_s,
+                                       speed_mps)
+        table, m_eq = _net_force_tables(c, ratio_scale, v_top)  # the prescribed gear's law, run by run
+        law = gearlib.nedc_gear_schedule(time_s[:-1] + 0.5 * np.diff(time_s))
+        out = repair_traces_exact(table / m_eq[:, :, None], TABLE_STEP_MPS, time_s, speed_mps, law=law)
+        if out is not None:
+            return out
     if ratio_scale.size == 1:
         return repair_trace(c, strategy, time_s, speed_mps, grade_force_n, infeasible[0], float(ratio_scale[0]))[None]
     return repair_traces(c, strategy, time_s, speed_mps, grade_force_n, infeasible, ratio_scale)

@@ -142,33 +142,36 @@ def test_shorter_ratio_saves_energy_on_urban_nedc(van_params):
     assert b["energy_battery_net_wh"] < a["energy_battery_net_wh"]
 
 
-def _driven_speeds_rk4(v_ref_mps, dt_s=1e-3):
+def _driven_speeds_rk4(v_ref_mps, dt_s=1e-3, gears=None):
     """The speed samples the van drives on a 1 Hz trace (mass factor 1): each second, the trace's next
-    sample or, if it cannot get there, where full power in its best gear takes it (RK4, 1 ms steps),
-    written out from the Table 1 numbers and the chosen motor envelope (no project functions)."""
+    sample or, if it cannot get there, where full power in its best gear (or the given gear of each
+    second, 0 = neutral) takes it (RK4, 1 ms steps), written out from the Table 1 numbers and the chosen
+    motor envelope with its 2 % taper above the speed limit (no project functions)."""
     m, g, mu, rho, cd, area, r = 1370.0, 9.81, 0.015, 1.225, 0.436, 2.15, 0.29
     ratios = [x * 4.3 for x in (3.636, 1.9641, 1.428, 1.0, 0.801)]
     eta, t_peak, p_peak, w_max = 0.95 * 0.95, 137.5, 25920.0, 386.0
 
-    def accel(u):
-        best = -1e9
-        for i in ratios:
+    def accel(u, allowed):
+        best = 0.0 if not allowed else -1e9
+        for i in allowed:
             w = u * i / r
-            if w <= w_max:
-                t_m = t_peak if w * t_peak <= p_peak else p_peak / w
-                best = max(best, t_m * i * eta / r)
+            t_m = t_peak if w * t_peak <= p_peak else p_peak / w
+            if w > w_max:
+                t_m = p_peak / w_max * max(0.0, 1.0 - (w - w_max) / (0.02 * w_max))
+            best = max(best, t_m * i * eta / r)
         return (best - mu * m * g - 0.5 * rho * cd * area * u * u) / m
 
     out = [float(v_ref_mps[0])]
-    for target in v_ref_mps[1:]:
+    for k, target in enumerate(v_ref_mps[1:]):
         u = out[-1]
+        allowed = ratios if gears is None else ([ratios[gears[k] - 1]] if gears[k] else [])
         for _ in range(int(round(1.0 / dt_s))):
-            k1 = accel(u)
-            k2 = accel(u + 0.5 * dt_s * k1)
-            k3 = accel(u + 0.5 * dt_s * k2)
-            k4 = accel(u + dt_s * k3)
+            k1 = accel(u, allowed)
+            k2 = accel(u + 0.5 * dt_s * k1, allowed)
+            k3 = accel(u + 0.5 * dt_s * k2, allowed)
+            k4 = accel(u + dt_s * k3, allowed)
             u += dt_s / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-        out.append(min(u, float(target)))
+        out.append(max(0.0, min(u, float(target))))
     return np.array(out)
 
 
@@ -200,3 +203,21 @@ def test_regeneration_cut_back_to_the_charge_limit(van_params):
     np.testing.assert_allclose(r["battery_voltage_v"][cut], van_params.battery.max_voltage_v, rtol=1e-9)
     assert np.all(r["battery_current_a"][cut] < 0.0)
     assert np.all(r["friction_brake_loss_w"][cut] > 0.0)
+
+
+def test_catch_up_in_the_prescribed_nedc_gears(van_params):
+    """On NEDC the van cannot hold the 120 km/h part in the prescribed 5th gear: the driven trace there
+    against the hand-written RK4 loop in the prescribed gear of each second, 0.001 km/h."""
+    from twin.gears import nedc_gear_schedule
+
+    cyc = load_cycle("nedc")
+    t = cyc.time_s
+    keep = t >= 1080.0  # the end of the EUDC (from 90 km/h on), where the van falls behind
+    gears = nedc_gear_schedule(t[:-1] + 0.5)
+    p = apply_overrides(van_params, UNIT_MASS_FACTOR)
+    res = run_backward(p, cyc, "nedc")
+    start = int(np.flatnonzero(keep)[0])
+    expected_kph = _driven_speeds_rk4(cyc.speed_mps[start:], gears=gears[start:].tolist()) * 3.6
+    got_kph = res.series["speed_mps"][start:] * 3.6
+    np.testing.assert_allclose(got_kph, 0.5 * (expected_kph[1:] + expected_kph[:-1]), atol=1e-3)
+    assert float(np.max(cyc.speed_kph[start:] - expected_kph)) > 5.0  # the case is not trivial
