@@ -275,21 +275,22 @@ def _net_force_tables(c: Components, ratio_scale: np.ndarray | float, v_max_mps:
     return table, m_eq
 
 
-def _full_power_accel(c: Components, ratio_scale: np.ndarray, v_max_mps: float, gear: int | None) -> np.ndarray:
+def _full_power_accel(c: Components, ratio_scale: np.ndarray, v_max_mps: float,
+                      gears: tuple[int, ...] | None = None) -> np.ndarray:
     """Largest acceleration on a level road on the grid u_j = j TABLE_STEP_MPS up to v_max, per row (ratio
-    scale, (k,)): in the best gear (`gear` None) or in one gear. Shape (k, G). Same law as
-    `_net_force_tables`, for the gears that matter only."""
+    scale, (k,)): in the best gear, shape (k, G), or in each of `gears` (0 = neutral), shape (k, len, G).
+    The law of `_net_force_tables`, for the gears that matter only."""
     p = c.params
     r = p.vehicle.wheel_radius_m
     u = np.arange(0.0, v_max_mps + 2 * TABLE_STEP_MPS, TABLE_STEP_MPS)
-    gear_ratios = c.ratios if gear is None else c.ratios[gear - 1:gear]
+    gear_ratios = c.ratios if gears is None else np.concatenate([[0.0], c.ratios])[list(gears)]
     ratios = gear_ratios[None, :, None] * ratio_scale[:, None, None]  # (k, g, 1)
     m_eq = p.vehicle.mass_kg * p.vehicle.mass_factor_wheels + c.inertias.motor_side_kg_m2 * (ratios / r) ** 2
-    f_avail = c.drive_torque_limit_nm(u * (1.0 / r) * ratios)
-    f_avail *= ratios * (c.eta / r)
-    f_avail -= road_load.road_load_force_n(u, c.road)
-    f_avail /= m_eq
-    return f_avail.max(axis=1)
+    acc = c.drive_torque_limit_nm(u * (1.0 / r) * ratios)
+    acc *= ratios * (c.eta / r)
+    acc -= road_load.road_load_force_n(u, c.road)
+    acc /= m_eq
+    return acc.max(axis=1) if gears is None else acc
 
 
 A_MIN_MPS2 = 1e-9  # full-power accelerations below this count as this (at and above the top speed)
@@ -317,26 +318,35 @@ def _time_at(f_tab: np.ndarray, acc: np.ndarray, step_mps: float, rows: np.ndarr
     g_size = f_tab.shape[-1]
     j = np.minimum((v * (1.0 / step_mps)).astype(np.intp), g_size - 2)
     x = v - j * step_mps
-    a0 = np.maximum(acc[rows, j], A_MIN_MPS2)
-    slope = (np.maximum(acc[rows, j + 1], A_MIN_MPS2) - a0) / step_mps
+    k = j + rows * g_size  # flat index of the cell's start
+    a_flat = acc.reshape(-1)
+    a0 = np.maximum(a_flat.take(k), A_MIN_MPS2)
+    slope = np.maximum(a_flat.take(k + 1), A_MIN_MPS2)
+    slope -= a0
+    slope *= 1.0 / step_mps
     z = slope * x / a0
-    small = np.abs(z) <= 1e-9
-    return f_tab[rows, j] + np.where(small, x / a0, np.log1p(np.where(small, 0.0, z)) / np.where(small, 1.0, slope))
+    small = np.abs(z) <= 1e-9  # ln(1 + z) / slope -> x / a0
+    return f_tab.reshape(-1).take(k) + np.where(small, x / a0, np.log1p(np.where(small, 0.0, z)) / np.where(small, 1.0, slope))
 
 
 def _speed_at(f_tab: np.ndarray, acc: np.ndarray, step_mps: float, rows: np.ndarray, tau: np.ndarray) -> np.ndarray:
     """F^-1(tau): the speed reached from rest after full-power time tau, in table `rows` (1-D pairs)."""
     n_tab, g_size = f_tab.shape
-    # every table in one sorted array: capped just above the largest tau (larger values are never looked
-    # up) and table k offset by k (cap + 1), the tables stay apart and in order
-    cap = float(tau.max()) + 1.0
-    offset = np.arange(n_tab) * (cap + 1.0)
-    flat = (np.minimum(f_tab, cap) + offset[:, None]).ravel()
-    jj = np.searchsorted(flat, tau + offset[rows], side="right") - 1 - rows * g_size
+    if n_tab == 1:
+        jj = np.searchsorted(f_tab[0], tau, side="right") - 1
+    else:
+        # every table in one sorted array: capped just above the largest tau (larger values are never
+        # looked up) and table k offset by k (cap + 1), the tables stay apart and in order
+        cap = float(tau.max()) + 1.0
+        offset = np.arange(n_tab) * (cap + 1.0)
+        flat = (np.minimum(f_tab, cap) + offset[:, None]).ravel()
+        jj = np.searchsorted(flat, tau + offset[rows], side="right") - 1 - rows * g_size
     jj = np.minimum(np.maximum(jj, 0), g_size - 2)
-    dtau = tau - f_tab[rows, jj]
-    b0 = np.maximum(acc[rows, jj], A_MIN_MPS2)
-    sl = (np.maximum(acc[rows, jj + 1], A_MIN_MPS2) - b0) / step_mps
+    k = jj + rows * g_size
+    a_flat = acc.reshape(-1)
+    dtau = tau - f_tab.reshape(-1).take(k)
+    b0 = np.maximum(a_flat.take(k), A_MIN_MPS2)
+    sl = (np.maximum(a_flat.take(k + 1), A_MIN_MPS2) - b0) * (1.0 / step_mps)
     zz = sl * dtau
     tiny = np.abs(zz) <= 1e-9
     dx = np.where(tiny, b0 * dtau, b0 * np.expm1(zz) / np.where(tiny, 1.0, sl))
@@ -368,7 +378,7 @@ def repair_traces_exact(accel_mps2: np.ndarray, step_mps: float, time_s: np.ndar
     """
     acc = np.asarray(accel_mps2, dtype=float)
     if acc.ndim == 2:
-        acc, law = acc[:, None, :], np.zeros(len(speed_mps) - 1, dtype=np.intp)
+        acc = acc[:, None, :]
     k_rows, n_laws, g_size = acc.shape
     acc = acc.reshape(k_rows * n_laws, g_size)
     f_tab = _full_power_time_table(acc, step_mps)
@@ -376,17 +386,22 @@ def repair_traces_exact(accel_mps2: np.ndarray, step_mps: float, time_s: np.ndar
     v_ref = np.asarray(speed_mps, dtype=float)
     u = np.tile(v_ref, (k_rows, 1))
     base = (np.arange(k_rows) * n_laws)[:, None]  # table of law g for row k: k n_laws + g
+    if n_laws == 1:  # one law all along: the closed form over the whole trace at once
+        phi = _time_at(f_tab, acc, step_mps, base, v_ref) - t
+        psi = np.minimum.accumulate(phi, axis=1)
+        rr, cols = np.nonzero(psi < phi - 1e-9)
+        if rr.size:
+            u[rr, cols] = np.minimum(_speed_at(f_tab, acc, step_mps, rr, psi[rr, cols] + t[cols]), v_ref[cols])
+        return u
     n = law.size
     edges = np.flatnonzero(np.diff(law)) + 1
     starts = np.concatenate([[0], edges]).astype(np.intp)
     ends = np.concatenate([edges, [n]]).astype(np.intp)
-    if n_laws > 1:  # runs in which some row cannot follow its law (phi rises across an interval)
-        tab = base + law[None, :]
-        rise = _time_at(f_tab, acc, step_mps, tab, v_ref[None, 1:]) - t[1:] \
-            > _time_at(f_tab, acc, step_mps, tab, v_ref[None, :-1]) - t[:-1] + 1e-9
-        trouble = np.logical_or.reduceat(rise.any(axis=0), starts)
-    else:
-        trouble = np.ones(1, dtype=bool)
+    # the runs in which some row cannot follow its law (phi rises across an interval)
+    tab = base + law[None, :]
+    rise = _time_at(f_tab, acc, step_mps, tab, v_ref[None, 1:]) - t[1:] \
+        > _time_at(f_tab, acc, step_mps, tab, v_ref[None, :-1]) - t[:-1] + 1e-9
+    trouble = np.logical_or.reduceat(rise.any(axis=0), starts)
     behind = np.zeros(k_rows, dtype=bool)
     b = 0
     n_runs = starts.size
@@ -573,7 +588,8 @@ def _intervals(time_s: np.ndarray, speed_mps: np.ndarray) -> tuple[np.ndarray, n
 
 
 def _repair_speeds(c: Components, strategy: str, time_s: np.ndarray, speed_mps: np.ndarray,
-                   grade_force_n: np.ndarray, infeasible: np.ndarray, ratio_scale: np.ndarray) -> np.ndarray:
+                   grade_force_n: np.ndarray, infeasible: np.ndarray, ratio_scale: np.ndarray,
+                   prescribed: np.ndarray | None = None) -> np.ndarray:
     """Driven speed samples (k, N+1) of rows (final-ratio scales, (k,)) that cannot follow the reference.
 
     On a level road the closed form `repair_traces_exact` applies: one full-power law (the best gear, or
@@ -584,12 +600,14 @@ def _repair_speeds(c: Components, strategy: str, time_s: np.ndarray, speed_mps: 
     if not np.any(grade_force_n):
         v_top = float(np.max(speed_mps))
         if strategy != "nedc":
-            gear = int(strategy.split(":")[1]) if strategy.startswith("fixed:") else None
-            return repair_traces_exact(_full_power_accel(c, ratio_scale, v_top, gear), TABLE_STEP_MPS, time_s,
-                                       speed_mps)
-        table, m_eq = _net_force_tables(c, ratio_scale, v_top)  # the prescribed gear's law, run by run
-        law = gearlib.nedc_gear_schedule(time_s[:-1] + 0.5 * np.diff(time_s))
-        out = repair_traces_exact(table / m_eq[:, :, None], TABLE_STEP_MPS, time_s, speed_mps, law=law)
+            gears = (int(strategy.split(":")[1]),) if strategy.startswith("fixed:") else None
+            acc = _full_power_accel(c, ratio_scale, v_top, gears)
+            return repair_traces_exact(acc if gears is None else acc[:, 0], TABLE_STEP_MPS, time_s, speed_mps)
+        # the prescribed gear's law, run by run (the gears as `select_gears` gave them, or R83's)
+        law = (np.asarray(prescribed) if prescribed is not None
+               else gearlib.nedc_gear_schedule(time_s[:-1] + 0.5 * np.diff(time_s)))
+        out = repair_traces_exact(_full_power_accel(c, ratio_scale, v_top, tuple(range(c.n_gears + 1))),
+                                  TABLE_STEP_MPS, time_s, speed_mps, law=law)
         if out is not None:
             return out
     if ratio_scale.size == 1:
@@ -672,7 +690,7 @@ def _evaluate(c: Components, cycle: Cycle, strategy: str, fr_scale: np.ndarray, 
         f_grade = road_load.grade_force_n(p.vehicle.mass_kg, p.environment.gravity_mps2, iv["grade"])
         driven = np.array(speeds)
         driven[bad_rows] = _repair_speeds(c, strategy, t, speeds[0], f_grade, infeasible_ref[bad_rows],
-                                          fr_scale[bad_rows, 0])
+                                          fr_scale[bad_rows, 0], prescribed=gear[0] if strategy == "nedc" else None)
         moved = driven != speeds  # samples off the reference
         if moved.any():
             speeds = driven

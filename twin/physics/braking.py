@@ -28,7 +28,7 @@ def regen_target_wheel_torque_nm(wheel_torque_nm: ArrayLike, speed_mps: ArrayLik
     """The part of a wheel torque that is offered to the motor: all of a driving torque, and
     regen_share x fade of a braking one (before the motor and battery limits)."""
     t = np.asarray(wheel_torque_nm, dtype=float)
-    return np.where(t >= 0.0, t, t * b.regen_share * regen_fade(speed_mps, b))
+    return t * np.where(t >= 0.0, 1.0, b.regen_share * regen_fade(speed_mps, b))
 
 
 def friction_brake_torque_nm(wheel_torque_nm: ArrayLike, motor_wheel_torque_nm: ArrayLike) -> np.ndarray:

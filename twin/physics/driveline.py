@@ -36,16 +36,17 @@ def input_torque_from_wheel_nm(wheel_torque_nm: ArrayLike, ratio: ArrayLike, eta
     """
     t = np.asarray(wheel_torque_nm, dtype=float)
     i = np.asarray(ratio, dtype=float)
-    safe_i = np.where(i > 0.0, i, 1.0)
-    out = np.where(t >= 0.0, t / (safe_i * eta), t * eta / safe_i)
-    return np.where(i > 0.0, out, 0.0)
+    inv_i = np.divide(1.0, i, out=np.zeros(np.broadcast_shapes(t.shape, i.shape)), where=i > 0.0)  # 0: disconnected
+    inv_i *= t
+    inv_i *= np.where(t >= 0.0, 1.0 / eta, eta)
+    return inv_i
 
 
 def wheel_torque_from_input_nm(input_torque_nm: ArrayLike, ratio: ArrayLike, eta: float) -> np.ndarray:
     """Inverse of `input_torque_from_wheel_nm`: T_gb i eta driving, T_gb i / eta braking."""
     t = np.asarray(input_torque_nm, dtype=float)
     i = np.asarray(ratio, dtype=float)
-    return np.where(t >= 0.0, t * i * eta, t * i / eta)
+    return t * i * np.where(t >= 0.0, eta, 1.0 / eta)
 
 
 def loss_torque_nm(input_torque_nm, eta: float):  # noqa: ANN001, ANN201 - float or array in, same out
@@ -59,7 +60,7 @@ def loss_torque_nm(input_torque_nm, eta: float):  # noqa: ANN001, ANN201 - float
         x = input_torque_nm
         return (1.0 - eta) * x if x >= 0.0 else (1.0 / eta - 1.0) * -x
     x = np.asarray(input_torque_nm, dtype=float)
-    return np.where(x >= 0.0, (1.0 - eta) * x, (1.0 / eta - 1.0) * -x)
+    return x * np.where(x >= 0.0, 1.0 - eta, 1.0 - 1.0 / eta)  # (1/eta - 1)|x| for x < 0
 
 
 def driveline_loss_w(input_torque_nm: ArrayLike, motor_speed: ArrayLike, eta: float) -> np.ndarray:
