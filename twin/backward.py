@@ -210,14 +210,20 @@ def _feasible_by_gear(c: Components, v: np.ndarray, a: np.ndarray, t_w: np.ndarr
 
 
 def select_gears(c: Components, strategy: str, time_s: np.ndarray, dt_s: np.ndarray, v: np.ndarray,
-                 a: np.ndarray, wheel_torque_nm: np.ndarray, final_ratio_scale: np.ndarray) -> np.ndarray:
+                 a: np.ndarray, wheel_torque_nm: np.ndarray, final_ratio_scale: np.ndarray,
+                 previous: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """Gear per interval (shape of wheel_torque_nm, (k, N); 0 = disconnected) for a resolved strategy.
 
     `v`, `a` are (N,) or (k, N); `final_ratio_scale` (k, 1) multiplies the overall ratios (sweeps).
+    `previous` = (gears, same): the gears of an earlier call on the same cycle and where (k, N) its
+    interval inputs were the same; a gear that depends on those inputs only is kept there (the NEDC's
+    prescribed gears everywhere; a scheduled gear wherever the schedule gives the gear kept).
     """
     n = c.n_gears
     shape = wheel_torque_nm.shape
     if strategy == "nedc":
+        if previous is not None:  # prescribed by time alone
+            return previous[0]
         return np.broadcast_to(gearlib.nedc_gear_schedule(time_s + 0.5 * dt_s), shape).astype(int)
     moving = np.broadcast_to(v > 0.0, shape)
     if strategy.startswith("fixed:"):
@@ -226,6 +232,23 @@ def select_gears(c: Components, strategy: str, time_s: np.ndarray, dt_s: np.ndar
     if strategy == "schedule":
         # the scheduled gear, with kick-down: where it cannot deliver, the nearest gear that can
         sel = np.broadcast_to(gearlib.schedule_gears_vectorised(v, c.schedule), shape)
+        if previous is not None:
+            # the kick-down depends on the interval's inputs and scheduled gear alone: where both are as
+            # before and the schedule gives the gear kept then, that gear stands (it was feasible, or none was)
+            kept, same = previous
+            todo = np.nonzero(moving & ~(same & (sel == kept)))
+            out = np.where(moving, kept, 1)
+            s_t = sel[todo]
+            v_t, a_t = np.broadcast_to(v, shape)[todo], np.broadcast_to(a, shape)[todo]
+            tw_t, sc_t = wheel_torque_nm[todo], np.broadcast_to(final_ratio_scale, shape)[todo]
+            ok = _feasible_by_gear(c, v_t, a_t, tw_t, c.ratios[s_t - 1] * sc_t)
+            bad = np.flatnonzero(~ok)
+            if bad.size:
+                s_t = np.array(s_t)
+                s_t[bad] = _nearest_feasible(s_t[bad], _feasible_by_gear(
+                    c, v_t[bad], a_t[bad], tw_t[bad], c.ratios[:, None] * sc_t[bad]))
+            out[todo] = s_t
+            return out
         ok = _feasible_by_gear(c, v, a, wheel_torque_nm, np.concatenate([[1.0], c.ratios])[sel] * final_ratio_scale)
         bad = np.nonzero(~ok & moving)
         if bad[0].size == 0:
@@ -697,12 +720,13 @@ def _evaluate(c: Components, cycle: Cycle, strategy: str, fr_scale: np.ndarray, 
             _, v, a = _intervals(t, speeds)
             t_w = wheel_force_demand_n(c, v, a, iv["grade"]) * r
             gear_ref = gear
-            gear = select_gears(c, strategy, time_s, dt, v, a, t_w, fr_scale)
+            same_iv = ~(moved[:, :-1] | moved[:, 1:])
+            gear = select_gears(c, strategy, time_s, dt, v, a, t_w, fr_scale, previous=(gear_ref, same_iv))
             ratio = ratio_of_gear[gear] * fr_scale
             rotor = _rotor_speeds(speeds, ratio, r, dt)
             # an interval changes with its own speeds or gear, and with the previous gear (its rotor start)
             shifted = gear != gear_ref
-            redo = moved[:, :-1] | moved[:, 1:] | shifted
+            redo = ~same_iv | shifted
             redo[:, 1:] |= shifted[:, :-1]
             _patch(c, pt, redo, v, a, t_w, ratio, regen_ok, rotor)
 
@@ -729,7 +753,7 @@ def _evaluate(c: Components, cycle: Cycle, strategy: str, fr_scale: np.ndarray, 
     pt["gear"] = gear
     pt["ratio"] = ratio
     pt["wheel_torque_demand_nm"] = t_w
-    pt["wheel_power_demand_w"] = t_ref * (v_ref / r)
+    pt["wheel_power_demand_w"] = np.broadcast_to(f_ref * v_ref, shape)  # the same on every row
     pt["reference_shortfall_torque_nm"] = short_ref
     pt["reference_overspeed"] = over_ref
     pt["reference_infeasible"] = infeasible_ref
@@ -775,12 +799,19 @@ def _summaries(c: Components, cycle: Cycle, pt: dict[str, np.ndarray], strategy:
     dist_km = (v @ dt) / 1000.0
     dist_ref_km = float(v_ref @ dt) / 1000.0
     still_short = (pt["shortfall_torque_nm"] > SHORTFALL_TOL_NM * 1e3) | (pt["overspeed"] & (v > 0))
-    secs = lambda mask: np.broadcast_to(mask, e_int.shape).astype(float) @ dt  # noqa: E731 - seconds flagged
+    if dt.size and np.all(dt == dt[0]):  # seconds flagged: a count on a uniform step
+        secs = lambda mask: np.count_nonzero(np.broadcast_to(mask, e_int.shape), axis=-1) * float(dt[0])  # noqa: E731
+    else:
+        secs = lambda mask: np.broadcast_to(mask, e_int.shape).astype(float) @ dt  # noqa: E731
+    e_dis = wh(np.maximum(e_int, 0.0))
+    w_pos = wh(np.maximum(pt["wheel_power_w"], 0.0))
+    demand = pt["wheel_power_demand_w"]  # the reference's, the same on every row
     # every per-row figure as one array over the rows, then plain floats for the dicts
     rows = {
-        "e_dis": wh(np.maximum(e_int, 0.0)), "e_reg": wh(np.minimum(e_int, 0.0)),
-        "w_pos": wh(np.maximum(pt["wheel_power_w"], 0.0)), "w_neg": wh(np.minimum(pt["wheel_power_w"], 0.0)),
-        "d_pos": wh(np.maximum(pt["wheel_power_demand_w"], 0.0)), "term": wh(pt["battery_terminal_power_w"]),
+        "e_dis": e_dis, "e_reg": wh(e_int) - e_dis,
+        "w_pos": w_pos, "w_neg": terms["wheel"] - w_pos,
+        "d_pos": wh(np.maximum(demand[..., :1, :] if demand.ndim == 2 else demand, 0.0)),
+        "term": wh(pt["battery_terminal_power_w"]),
         "d_km": dist_km, "inf_s": secs(infeasible), "over_s": secs(pt["reference_overspeed"]),
         "off_s": secs(off_trace), "still_s": secs(still_short), "lim_s": secs(batt_lim),
         "short_kw": short_w.max(axis=-1, initial=0.0) / 1000.0,
