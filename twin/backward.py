@@ -932,9 +932,10 @@ def run_backward(params: VehicleParams, cycle: Cycle, gear_strategy: str | None 
     return RunResult(series=series, summary=summary, params=params)
 
 
-SWEEP_BLOCK_SAMPLES = 48_000
-"""Rows x intervals that `sweep_backward` evaluates at once: 26 final ratios of a WLTC (about 0.4 MB per
-array). Measured on the 2-core VM, 100 ratios x 3 cycles: 0.24 s in one block, 0.19 s in blocks of 25-34."""
+SWEEP_BLOCK_SAMPLES = 27_000
+"""Rows x intervals that `sweep_backward` evaluates at once: 15 final ratios of a WLTC (about 0.2 MB per
+array, so the working set stays in the CPU cache). Measured on the 2-core VM, 100 ratios x 3 cycles, best
+of 5: 0.17 s in blocks of 27 000 samples, 0.18 s at 18 000 and 48 000, 0.19 s at 72 000."""
 
 
 def sweep_backward(params: VehicleParams, cycle: Cycle, final_ratios: np.ndarray,
