@@ -133,6 +133,18 @@ def powertrain_point(c: Components, speed_mps: np.ndarray, accel_mps2: np.ndarra
     else:
         t_lo = -c.regen_torque_limit_nm(w_mot)
     t_m = np.minimum(np.maximum(t_m_des, t_lo), t_up)
+    out = with_motor_torque(c, speed_mps, wheel_torque_nm, ratio, w_m, w_mot, t_in, t_m, with_losses)
+    out["motor_torque_demand_nm"] = t_m_des
+    return out
+
+
+def with_motor_torque(c: Components, speed_mps: np.ndarray, wheel_torque_nm: np.ndarray, ratio: np.ndarray,
+                      w_m: np.ndarray, w_mot: np.ndarray, t_in: np.ndarray, t_m: np.ndarray,
+                      with_losses: bool = True) -> dict[str, np.ndarray]:
+    """The rest of an operating point once the motor torque is fixed: gearbox and wheel torques, brake
+    split, shortfall and (with_losses) every power term. `w_m` is the gearbox input speed, `w_mot` the
+    motor's, `t_in` the rotor's inertia torque (geared; 0 in neutral); `powertrain_point` gives them."""
+    connected = ratio > 0.0
     t_gb = np.where(connected, t_m - t_in, 0.0)
     t_w_mot = driveline.wheel_torque_from_input_nm(t_gb, ratio, c.eta)  # 0 where disconnected (t_gb = 0)
     t_fric = braking.friction_brake_torque_nm(wheel_torque_nm, t_w_mot)
@@ -142,28 +154,26 @@ def powertrain_point(c: Components, speed_mps: np.ndarray, accel_mps2: np.ndarra
         "gearbox_input_speed_rad_s": w_m,
         "motor_side_inertia_power_w": np.where(connected, t_in * w_m, t_m * w_mot),
         "motor_torque_nm": t_m,
-        "motor_torque_demand_nm": t_m_des,
         "gearbox_input_torque_nm": t_gb,
         "wheel_torque_motor_nm": t_w_mot,
         "friction_brake_torque_nm": t_fric,
         "wheel_torque_nm": t_ach,
         "shortfall_torque_nm": wheel_torque_nm - t_ach,
-        "overspeed": w_m > p.motor.max_speed_rad_s,
+        "overspeed": w_m > c.params.motor.max_speed_rad_s,
     }
     if with_losses:
-        add_powers(c, out, speed_mps, accel_mps2, ratio)
+        add_powers(c, out, speed_mps)
     return out
 
 
-def add_powers(c: Components, pt: dict[str, np.ndarray], speed_mps: np.ndarray, accel_mps2: np.ndarray,
-               ratio: np.ndarray) -> dict[str, np.ndarray]:
-    """Every power term [W] of operating points solved by `powertrain_point` (in place, returned)."""
+def add_powers(c: Components, pt: dict[str, np.ndarray], speed_mps: np.ndarray) -> dict[str, np.ndarray]:
+    """Every power term [W] of operating points solved by `powertrain_point` (in place, returned); the
+    inertia and driveline terms were solved with the torques."""
     r = c.params.vehicle.wheel_radius_m
     w_m, t_m = pt["motor_speed_rad_s"], pt["motor_torque_nm"]
     w_wheel = speed_mps / r
     p_mech = t_m * w_m
     loss = c.motor_map.loss_w(w_m, t_m)
-    del accel_mps2, ratio  # the inertia and driveline terms were solved with the torques
     pt.update({
         "motor_power_mech_w": p_mech,
         "motor_loss_w": loss,
@@ -650,20 +660,15 @@ def _patch(c: Components, pt: dict[str, np.ndarray], mask: np.ndarray, v: np.nda
         pt[key][idx] = val
 
 
-def _regen_share_accepted(c: Components, pt: dict[str, np.ndarray], limited: np.ndarray, frac: np.ndarray,
-                          v: np.ndarray, t_w: np.ndarray, ratio: np.ndarray, regen_ok: np.ndarray) -> np.ndarray:
-    """`regen_ok` with, where `limited`, the share of the regenerative braking target whose electrical
-    power is the battery's accepted fraction `frac` of the power offered."""
-    idx = np.nonzero(limited)
-    shape = limited.shape
-    w_mot, t_m = pt["motor_speed_rad_s"][idx], pt["motor_torque_nm"][idx]
-    t_new = c.motor_map.generating_torque_for_power_nm(w_mot, pt["motor_power_elec_w"][idx] * frac[idx], t_m)
-    t_in = t_m - pt["gearbox_input_torque_nm"][idx]  # the rotor's inertia torque (t_gb = t_m - t_in)
-    r_i = np.broadcast_to(ratio, shape)[idx]
+def _regen_share_accepted(c: Components, idx: tuple, t_new: np.ndarray, t_in: np.ndarray, v: np.ndarray,
+                          t_w: np.ndarray, ratio: np.ndarray, regen_ok: np.ndarray) -> np.ndarray:
+    """`regen_ok` with, at `idx`, the share of the regenerative braking target that the motor torque
+    `t_new` (t_in the rotor's inertia torque) carries: the record of how far regeneration was cut back."""
+    shape = regen_ok.shape
     full = driveline.input_torque_from_wheel_nm(
         braking.regen_target_wheel_torque_nm(np.broadcast_to(t_w, shape)[idx], np.broadcast_to(v, shape)[idx],
-                                             c.params.braking), r_i, c.eta)  # gearbox torque at share 1
-    share = np.divide(t_new - t_in, full, out=np.zeros_like(full), where=full < 0.0)
+                                             c.params.braking), np.broadcast_to(ratio, shape)[idx], c.eta)
+    share = np.divide(t_new - t_in, full, out=np.zeros_like(full), where=full < 0.0)  # gearbox torque at share 1
     out = np.array(regen_ok, dtype=float)
     out[idx] = np.minimum(np.maximum(share, 0.0), regen_ok[idx])
     return out
@@ -738,15 +743,21 @@ def _evaluate(c: Components, cycle: Cycle, strategy: str, fr_scale: np.ndarray, 
     if limited.any():
         # where the battery takes less charge than offered (its current, voltage or SOC limit), the
         # regeneration is cut back to what it takes and the friction brakes brake the rest: the motor
-        # torque that gives that electrical power (exact on the loss map), as a share of the regenerative
-        # target. The battery's currents are those it already found (the limit binds the same way).
-        regen_ok = _regen_share_accepted(c, pt, limited, frac, v, t_w, ratio, regen_ok)
-        p_acc = pt["motor_power_elec_w"][limited] * frac[limited]
-        _patch(c, pt, limited, v, a, t_w, ratio, regen_ok, rotor)
-        if not np.allclose(pt["motor_power_elec_w"][limited], p_acc, rtol=1e-9, atol=1e-6):
-            # a share clipped to [0, 1] (the rotor's own energy in a gear change): solve the battery again
-            bt = batt.simulate_power_profile(pt["motor_power_elec_w"], dt_b, c.battery, c.battery_limits,
-                                             b.soc_initial)
+        # torque that gives exactly that electrical power (the inverse of the loss map), and the rest of
+        # the operating point from it; `regen_allowed` records the share of the regenerative target it
+        # carries. The battery's solution stands: with the power it accepted, its currents are the same.
+        idx = np.nonzero(limited)
+        p_acc = pt["motor_power_elec_w"][idx] * frac[idx]
+        t_new = c.motor_map.generating_torque_for_power_nm(pt["motor_speed_rad_s"][idx], p_acc,
+                                                           pt["motor_torque_nm"][idx])
+        t_in = pt["motor_torque_nm"][idx] - pt["gearbox_input_torque_nm"][idx]  # t_gb = t_m - t_in (geared)
+        regen_ok = _regen_share_accepted(c, idx, t_new, t_in, v, t_w, ratio, regen_ok)
+        sub = with_motor_torque(c, np.broadcast_to(v, shape)[idx], np.broadcast_to(t_w, shape)[idx],
+                                np.broadcast_to(ratio, shape)[idx], pt["gearbox_input_speed_rad_s"][idx],
+                                pt["motor_speed_rad_s"][idx], t_in, t_new)
+        sub["motor_torque_demand_nm"] = t_new
+        for key, val in sub.items():
+            pt[key][idx] = val
     pt["speed_mps"] = v
     pt["accel_mps2"] = a
     pt["speed_samples_mps"] = speeds
