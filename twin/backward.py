@@ -186,16 +186,19 @@ def add_powers(c: Components, pt: dict[str, np.ndarray], speed_mps: np.ndarray) 
     return pt
 
 
-def _nearest_feasible(selected: np.ndarray, feasible_by_gear: np.ndarray) -> np.ndarray:
+def _nearest_feasible(selected: np.ndarray, feasible_by_gear: np.ndarray, all_infeasible: bool = False) -> np.ndarray:
     """Where the selected gear (1..n, 0 = neutral) is infeasible, take the nearest feasible gear
-    (lower first on a tie); keep it where no gear is feasible."""
+    (lower first on a tie); keep it where no gear is feasible. `all_infeasible`: the caller knows that no
+    selected gear is feasible (skips that check)."""
     n = feasible_by_gear.shape[0]
     g_idx = np.arange(1, n + 1).reshape((n,) + (1,) * (feasible_by_gear.ndim - 1))
     dist = np.abs(g_idx - selected[None]) + 0.1 * (g_idx > selected[None])
     dist[~feasible_by_gear] = np.inf
     best = np.argmin(dist, axis=0) + 1
-    sel_ok = np.take_along_axis(feasible_by_gear, np.clip(selected - 1, 0, n - 1)[None], axis=0)[0]
-    keep = (selected == 0) | sel_ok | ~feasible_by_gear.any(axis=0)
+    keep = ~feasible_by_gear.any(axis=0)
+    if not all_infeasible:
+        sel_ok = np.take_along_axis(feasible_by_gear, np.clip(selected - 1, 0, n - 1)[None], axis=0)[0]
+        keep |= (selected == 0) | sel_ok
     return np.where(keep, selected, best)
 
 
@@ -256,7 +259,7 @@ def select_gears(c: Components, strategy: str, time_s: np.ndarray, dt_s: np.ndar
             if bad.size:
                 s_t = np.array(s_t)
                 s_t[bad] = _nearest_feasible(s_t[bad], _feasible_by_gear(
-                    c, v_t[bad], a_t[bad], tw_t[bad], c.ratios[:, None] * sc_t[bad]))
+                    c, v_t[bad], a_t[bad], tw_t[bad], c.ratios[:, None] * sc_t[bad]), all_infeasible=True)
             out[todo] = s_t
             return out
         ok = _feasible_by_gear(c, v, a, wheel_torque_nm, np.concatenate([[1.0], c.ratios])[sel] * final_ratio_scale)
@@ -265,7 +268,8 @@ def select_gears(c: Components, strategy: str, time_s: np.ndarray, dt_s: np.ndar
             return np.where(moving, sel, 1)
         v2, a2 = np.broadcast_to(v, shape)[bad], np.broadcast_to(a, shape)[bad]
         sub = _nearest_feasible(sel[bad], _feasible_by_gear(
-            c, v2, a2, wheel_torque_nm[bad], c.ratios[:, None] * np.broadcast_to(final_ratio_scale, shape)[bad]))
+            c, v2, a2, wheel_torque_nm[bad], c.ratios[:, None] * np.broadcast_to(final_ratio_scale, shape)[bad]),
+            all_infeasible=True)
         out = np.where(moving, sel, 1)
         out[bad] = sub
         return out

@@ -80,6 +80,7 @@ The tests check this case and random schedules against a plain loop.
 from __future__ import annotations
 
 import bisect
+import functools
 import math
 import re
 from dataclasses import dataclass
@@ -357,14 +358,25 @@ class ShiftSchedule:
             TwinInputError: if a speed is NaN.
         """
         v_kph = np.asarray(speed_mps, dtype=float) * MPS_TO_KPH
-        if np.any(np.isnan(v_kph)):
+        if np.isnan(v_kph).any():
             raise TwinInputError("speed_mps must not contain NaN")
-        g_min = 1 + np.searchsorted(np.asarray(self.upshift_kph), v_kph, side="right")
-        g_max = 1 + np.searchsorted(np.asarray(self.downshift_kph), v_kph, side="right")
-        still = v_kph < STANDSTILL_KPH
-        g_min = np.where(still, 1, g_min).astype(np.int64)
-        g_max = np.where(still, 1, g_max).astype(np.int64)
+        up, down = _threshold_array(self.upshift_kph), _threshold_array(self.downshift_kph)
+        moving = v_kph >= STANDSTILL_KPH
+        g_min = np.searchsorted(up, v_kph, side="right").astype(np.int64)
+        g_min *= moving  # 0 at standstill, then + 1: the range [1, 1]
+        g_min += 1
+        g_max = np.searchsorted(down, v_kph, side="right").astype(np.int64)
+        g_max *= moving
+        g_max += 1
         return g_min, g_max
+
+
+@functools.lru_cache(maxsize=64)
+def _threshold_array(kph: tuple[float, ...]) -> np.ndarray:
+    """Shift speeds as a read-only array (made once per schedule)."""
+    out = np.asarray(kph, dtype=float)
+    out.flags.writeable = False
+    return out
 
 
 DEFAULT_SHIFT_SCHEDULE: Final[ShiftSchedule] = ShiftSchedule()
