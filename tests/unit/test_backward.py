@@ -108,12 +108,16 @@ def test_soc_never_above_max_and_falls(van_params):
     assert s.summary["soc_end"] < s.summary["soc_start"]
 
 
-def test_sweep_matches_single_runs(van_params):
-    """The ratio-vectorised sweep gives the same numbers as separate runs."""
-    cyc = load_cycle("wltc2")
-    frs = [3.2, 3.54, 4.3, 4.8]
+@pytest.mark.parametrize("name", ["wltc2", "nedc"])
+def test_sweep_matches_single_runs(van_params, name):
+    """The ratio-vectorised sweep gives the same numbers as separate runs, in every block of rows."""
+    from twin.backward import SWEEP_BLOCK_SAMPLES
+
+    cyc = load_cycle(name)
+    frs = list(np.linspace(3.0, 5.0, 30))
+    assert len(frs) > SWEEP_BLOCK_SAMPLES // (len(cyc.time_s) - 1)  # more than one block
     sw = sweep_backward(van_params, cyc, np.array(frs))
-    for fr, s in zip(frs, sw):
+    for fr, s in list(zip(frs, sw))[::4]:
         one = run_backward(van_params.with_final_ratio(fr), cyc).summary
         assert s["energy_battery_net_wh"] == pytest.approx(one["energy_battery_net_wh"], rel=1e-12)
         assert s["trace"]["infeasible_s"] == one["trace"]["infeasible_s"]
