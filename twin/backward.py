@@ -73,6 +73,17 @@ def cycle_intervals(cycle: Cycle) -> dict[str, np.ndarray]:
     }
 
 
+def _rows(x: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """`x` broadcast to `shape` as a view: for a single run ((N,) to (1, N)) a reshape, which costs far
+    less than `np.broadcast_to`."""
+    x = np.asarray(x)
+    if x.shape == shape:
+        return x
+    if len(shape) == 2 and shape[0] == 1 and x.shape == shape[1:]:
+        return x.reshape(shape)
+    return np.broadcast_to(x, shape)
+
+
 def wheel_force_demand_n(c: Components, speed_mps: np.ndarray, accel_mps2: np.ndarray,
                          grade: np.ndarray) -> np.ndarray:
     """Force the wheels must deliver to follow the trace: road load + grade + wheel-side inertia [N]."""
@@ -237,14 +248,14 @@ def select_gears(c: Components, strategy: str, time_s: np.ndarray, dt_s: np.ndar
     if strategy == "nedc":
         if previous is not None:  # prescribed by time alone
             return previous[0]
-        return np.broadcast_to(gearlib.nedc_gear_schedule(time_s + 0.5 * dt_s), shape).astype(int)
-    moving = np.broadcast_to(v > 0.0, shape)
+        return _rows(gearlib.nedc_gear_schedule(time_s + 0.5 * dt_s), shape).astype(int)
+    moving = _rows(v > 0.0, shape)
     if strategy.startswith("fixed:"):
         return np.where(moving, int(strategy.split(":")[1]), 0)
     ratios = c.ratios.reshape((n,) + (1,) * len(shape)) * final_ratio_scale[None]
     if strategy == "schedule":
         # the scheduled gear, with kick-down: where it cannot deliver, the nearest gear that can
-        sel = np.broadcast_to(gearlib.schedule_gears_vectorised(v, c.schedule), shape)
+        sel = _rows(gearlib.schedule_gears_vectorised(v, c.schedule), shape)
         if previous is not None:
             # the kick-down depends on the interval's inputs and scheduled gear alone: where both are as
             # before and the schedule gives the gear kept then, that gear stands (it was feasible, or none was)
@@ -252,8 +263,8 @@ def select_gears(c: Components, strategy: str, time_s: np.ndarray, dt_s: np.ndar
             todo = np.nonzero(moving & ~(same & (sel == kept)))
             out = np.where(moving, kept, 1)
             s_t = sel[todo]
-            v_t, a_t = np.broadcast_to(v, shape)[todo], np.broadcast_to(a, shape)[todo]
-            tw_t, sc_t = wheel_torque_nm[todo], np.broadcast_to(final_ratio_scale, shape)[todo]
+            v_t, a_t = _rows(v, shape)[todo], _rows(a, shape)[todo]
+            tw_t, sc_t = wheel_torque_nm[todo], _rows(final_ratio_scale, shape)[todo]
             ok = _feasible_by_gear(c, v_t, a_t, tw_t, c.ratios[s_t - 1] * sc_t)
             bad = np.flatnonzero(~ok)
             if bad.size:
@@ -266,9 +277,9 @@ def select_gears(c: Components, strategy: str, time_s: np.ndarray, dt_s: np.ndar
         bad = np.nonzero(~ok & moving)
         if bad[0].size == 0:
             return np.where(moving, sel, 1)
-        v2, a2 = np.broadcast_to(v, shape)[bad], np.broadcast_to(a, shape)[bad]
+        v2, a2 = _rows(v, shape)[bad], _rows(a, shape)[bad]
         sub = _nearest_feasible(sel[bad], _feasible_by_gear(
-            c, v2, a2, wheel_torque_nm[bad], c.ratios[:, None] * np.broadcast_to(final_ratio_scale, shape)[bad]),
+            c, v2, a2, wheel_torque_nm[bad], c.ratios[:, None] * _rows(final_ratio_scale, shape)[bad]),
             all_infeasible=True)
         out = np.where(moving, sel, 1)
         out[bad] = sub
@@ -612,7 +623,7 @@ def _rotor_speeds(speeds_mps: np.ndarray, ratio: np.ndarray, r_m: float, dt_s: n
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Rotor speed at the start and end of each interval: the end in the interval's gear, the start where the
     previous interval ended (0 in neutral), so the motor makes up the jump of a gear change itself."""
-    ratio = np.broadcast_to(ratio, speeds_mps.shape[:-1] + (speeds_mps.shape[-1] - 1,))
+    ratio = _rows(ratio, speeds_mps.shape[:-1] + (speeds_mps.shape[-1] - 1,))
     w_end = speeds_mps[..., 1:] / r_m * ratio
     w_start = np.concatenate([speeds_mps[..., :1] / r_m * ratio[..., :1], w_end[..., :-1]], axis=-1)
     return w_start, w_end, dt_s
@@ -657,8 +668,8 @@ def _patch(c: Components, pt: dict[str, np.ndarray], mask: np.ndarray, v: np.nda
     """Solve the operating points again where `mask` (k, N) is set, in place in `pt`."""
     idx = np.nonzero(mask)
     shape = mask.shape
-    w_s, w_e, dt_s = (np.broadcast_to(x, shape)[idx] for x in rotor)
-    sub = powertrain_point(c, *(np.broadcast_to(x, shape)[idx] for x in (v, a, t_w, ratio, regen_ok)),
+    w_s, w_e, dt_s = (_rows(x, shape)[idx] for x in rotor)
+    sub = powertrain_point(c, *(_rows(x, shape)[idx] for x in (v, a, t_w, ratio, regen_ok)),
                            rotor=(w_s, w_e, dt_s))
     for key, val in sub.items():
         pt[key][idx] = val
@@ -670,8 +681,8 @@ def _regen_share_accepted(c: Components, idx: tuple, t_new: np.ndarray, t_in: np
     `t_new` (t_in the rotor's inertia torque) carries: the record of how far regeneration was cut back."""
     shape = regen_ok.shape
     full = driveline.input_torque_from_wheel_nm(
-        braking.regen_target_wheel_torque_nm(np.broadcast_to(t_w, shape)[idx], np.broadcast_to(v, shape)[idx],
-                                             c.params.braking), np.broadcast_to(ratio, shape)[idx], c.eta)
+        braking.regen_target_wheel_torque_nm(_rows(t_w, shape)[idx], _rows(v, shape)[idx],
+                                             c.params.braking), _rows(ratio, shape)[idx], c.eta)
     share = np.divide(t_new - t_in, full, out=np.zeros_like(full), where=full < 0.0)  # gearbox torque at share 1
     out = np.array(regen_ok, dtype=float)
     out[idx] = np.minimum(np.maximum(share, 0.0), regen_ok[idx])
@@ -700,23 +711,23 @@ def _evaluate(c: Components, cycle: Cycle, strategy: str, fr_scale: np.ndarray, 
     ratio_of_gear = np.concatenate([[0.0], c.ratios])
 
     f_ref = wheel_force_demand_n(c, v_ref, a_ref, iv["grade"])
-    t_ref = np.broadcast_to(f_ref * r, shape)
+    t_ref = _rows(f_ref * r, shape)
     if gears is not None:  # a given gear per interval (e.g. the gears a forward run used)
-        gear = np.broadcast_to(np.asarray(gears, dtype=int), shape)
+        gear = _rows(np.asarray(gears, dtype=int), shape)
     else:
         gear = select_gears(c, strategy, time_s, dt, v_ref, a_ref, t_ref, fr_scale)
     ratio = ratio_ref = ratio_of_gear[gear] * fr_scale
-    regen_ok = np.ones(shape) if regen_scale is None else np.array(np.broadcast_to(regen_scale, shape), dtype=float)
-    speeds = np.broadcast_to(np.asarray(cycle.speed_mps, dtype=float), (k_rows, t.size))
+    regen_ok = np.ones(shape) if regen_scale is None else np.array(_rows(regen_scale, shape), dtype=float)
+    speeds = _rows(np.asarray(cycle.speed_mps, dtype=float), (k_rows, t.size))
     rotor = _rotor_speeds(speeds, ratio, r, dt)
     pt = powertrain_point(c, v_ref, a_ref, t_ref, ratio, regen_allowed=regen_ok, rotor=rotor)
     pt = {key: val if val.shape == shape and val.flags.writeable and val.base is None
-          else np.array(np.broadcast_to(val, shape)) for key, val in pt.items()}  # own (k, N) arrays, to patch
+          else np.array(_rows(val, shape)) for key, val in pt.items()}  # own (k, N) arrays, to patch
     short_ref = pt["shortfall_torque_nm"].copy()
     over_ref = pt["overspeed"] & (v_ref > 0)
     infeasible_ref = (short_ref > SHORTFALL_TOL_NM) | over_ref
 
-    v, a, t_w = np.broadcast_to(v_ref, shape), np.broadcast_to(a_ref, shape), t_ref
+    v, a, t_w = _rows(v_ref, shape), _rows(a_ref, shape), t_ref
     if repair and gears is None and infeasible_ref.any():
         bad_rows = np.flatnonzero(infeasible_ref.any(axis=1))
         f_grade = road_load.grade_force_n(p.vehicle.mass_kg, p.environment.gravity_mps2, iv["grade"])
@@ -756,8 +767,8 @@ def _evaluate(c: Components, cycle: Cycle, strategy: str, fr_scale: np.ndarray, 
                                                            pt["motor_torque_nm"][idx])
         t_in = pt["motor_torque_nm"][idx] - pt["gearbox_input_torque_nm"][idx]  # t_gb = t_m - t_in (geared)
         regen_ok = _regen_share_accepted(c, idx, t_new, t_in, v, t_w, ratio, regen_ok)
-        sub = with_motor_torque(c, np.broadcast_to(v, shape)[idx], np.broadcast_to(t_w, shape)[idx],
-                                np.broadcast_to(ratio, shape)[idx], pt["gearbox_input_speed_rad_s"][idx],
+        sub = with_motor_torque(c, _rows(v, shape)[idx], _rows(t_w, shape)[idx],
+                                _rows(ratio, shape)[idx], pt["gearbox_input_speed_rad_s"][idx],
                                 pt["motor_speed_rad_s"][idx], t_in, t_new)
         sub["motor_torque_demand_nm"] = t_new
         for key, val in sub.items():
@@ -768,7 +779,7 @@ def _evaluate(c: Components, cycle: Cycle, strategy: str, fr_scale: np.ndarray, 
     pt["gear"] = gear
     pt["ratio"] = ratio
     pt["wheel_torque_demand_nm"] = t_w
-    pt["wheel_power_demand_w"] = np.broadcast_to(f_ref * v_ref, shape)  # the same on every row
+    pt["wheel_power_demand_w"] = _rows(f_ref * v_ref, shape)  # the same on every row
     pt["reference_shortfall_torque_nm"] = short_ref
     pt["reference_overspeed"] = over_ref
     pt["reference_infeasible"] = infeasible_ref
@@ -815,9 +826,9 @@ def _summaries(c: Components, cycle: Cycle, pt: dict[str, np.ndarray], strategy:
     dist_ref_km = float(v_ref @ dt) / 1000.0
     still_short = (pt["shortfall_torque_nm"] > SHORTFALL_TOL_NM * 1e3) | (pt["overspeed"] & (v > 0))
     if dt.size and np.all(dt == dt[0]):  # seconds flagged: a count on a uniform step
-        secs = lambda mask: np.count_nonzero(np.broadcast_to(mask, e_int.shape), axis=-1) * float(dt[0])  # noqa: E731
+        secs = lambda mask: np.count_nonzero(_rows(mask, e_int.shape), axis=-1) * float(dt[0])  # noqa: E731
     else:
-        secs = lambda mask: np.broadcast_to(mask, e_int.shape).astype(float) @ dt  # noqa: E731
+        secs = lambda mask: _rows(mask, e_int.shape).astype(float) @ dt  # noqa: E731
     e_dis = wh(np.maximum(e_int, 0.0))
     w_pos = wh(np.maximum(pt["wheel_power_w"], 0.0))
     demand = pt["wheel_power_demand_w"]  # the reference's, the same on every row
