@@ -341,44 +341,48 @@ def _full_power_accel(c: Components, ratio_scale: np.ndarray, v_max_mps: float,
     return acc.max(axis=1) if gears is None else acc
 
 
-A_MIN_MPS2 = 1e-9  # full-power accelerations below this count as this (at and above the top speed)
-
-
 def _full_power_time_table(accel_mps2: np.ndarray, step_mps: float) -> np.ndarray:
     """Time to reach each grid speed u_j = j step from rest at full power [s], shape of `accel_mps2` (..., G).
 
     The acceleration is linear in u on each cell (as the tables interpolate it), so each cell's time is
-    exact: the integral of du / (a0 + (a1 - a0) x / step) over the cell, step ln(a1/a0) / (a1 - a0).
-    Accelerations are floored at A_MIN_MPS2: at and above the top speed the time grows without bound.
+    exact: the integral of du / (a0 + (a1 - a0) x / step) over the cell, step ln(a1/a0) / (a1 - a0). A cell
+    whose end the van cannot reach (a <= 0 at either end: the top speed lies inside it or below) takes
+    forever, and so does every speed above it.
     """
-    a = np.maximum(accel_mps2, A_MIN_MPS2)
-    a0, d = a[..., :-1], np.diff(a, axis=-1)
-    flat = np.abs(d) <= 1e-9 * a0
-    cell = np.where(flat, step_mps / a0, step_mps * np.log(a[..., 1:] / a0) / np.where(flat, 1.0, d))
-    out = np.zeros(a.shape)
+    a0, a1 = accel_mps2[..., :-1], accel_mps2[..., 1:]
+    d = a1 - a0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        flat = np.abs(d) <= 1e-9 * np.abs(a0)
+        cell = np.where(flat, step_mps / a0, step_mps * np.log(a1 / a0) / np.where(flat, 1.0, d))
+    cell[(a0 <= 0.0) | (a1 <= 0.0)] = np.inf
+    out = np.zeros(accel_mps2.shape)
     np.cumsum(cell, axis=-1, out=out[..., 1:])
     return out
 
 
 def _time_at(f_tab: np.ndarray, acc: np.ndarray, step_mps: float, rows: np.ndarray, v: np.ndarray) -> np.ndarray:
     """F(v): the full-power time from rest to speed v (>= 0) in table `rows` of `f_tab`/`acc` (tables, G),
-    exact inside the grid cell (the acceleration is linear there). `rows` and `v` broadcast together."""
+    exact inside the grid cell (the acceleration is linear there); inf above the top speed. `rows` and `v`
+    broadcast together."""
     g_size = f_tab.shape[-1]
     j = np.minimum((v * (1.0 / step_mps)).astype(np.intp), g_size - 2)
     x = v - j * step_mps
     k = j + rows * g_size  # flat index of the cell's start
     a_flat = acc.reshape(-1)
-    a0 = np.maximum(a_flat.take(k), A_MIN_MPS2)
-    slope = np.maximum(a_flat.take(k + 1), A_MIN_MPS2)
-    slope -= a0
+    a0 = a_flat.take(k)
+    slope = a_flat.take(k + 1) - a0
     slope *= 1.0 / step_mps
-    z = slope * x / a0
-    small = np.abs(z) <= 1e-9  # ln(1 + z) / slope -> x / a0
-    return f_tab.reshape(-1).take(k) + np.where(small, x / a0, np.log1p(np.where(small, 0.0, z)) / np.where(small, 1.0, slope))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = slope * x / a0
+        small = np.abs(z) <= 1e-9  # ln(1 + z) / slope -> x / a0
+        d_f = np.where(small, x / a0, np.log1p(np.where(small, 0.0, z)) / np.where(small, 1.0, slope))
+    d_f = np.where((a0 <= 0.0) | (z <= -1.0), np.inf, d_f)  # at or past the speed where a reaches 0
+    return f_tab.reshape(-1).take(k) + np.where(x == 0.0, 0.0, d_f)
 
 
 def _speed_at(f_tab: np.ndarray, acc: np.ndarray, step_mps: float, rows: np.ndarray, tau: np.ndarray) -> np.ndarray:
-    """F^-1(tau): the speed reached from rest after full-power time tau, in table `rows` (1-D pairs)."""
+    """F^-1(tau): the speed reached from rest after full-power time tau (finite), in table `rows` (1-D
+    pairs); in a cell where the acceleration falls to 0 the speed tends to that cell's top speed."""
     n_tab, g_size = f_tab.shape
     if n_tab == 1:
         jj = np.searchsorted(f_tab[0], tau, side="right") - 1
@@ -393,8 +397,8 @@ def _speed_at(f_tab: np.ndarray, acc: np.ndarray, step_mps: float, rows: np.ndar
     k = jj + rows * g_size
     a_flat = acc.reshape(-1)
     dtau = tau - f_tab.reshape(-1).take(k)
-    b0 = np.maximum(a_flat.take(k), A_MIN_MPS2)
-    sl = (np.maximum(a_flat.take(k + 1), A_MIN_MPS2) - b0) * (1.0 / step_mps)
+    b0 = a_flat.take(k)
+    sl = (a_flat.take(k + 1) - b0) * (1.0 / step_mps)
     zz = sl * dtau
     tiny = np.abs(zz) <= 1e-9
     dx = np.where(tiny, b0 * dtau, b0 * np.expm1(zz) / np.where(tiny, 1.0, sl))
@@ -462,7 +466,7 @@ def repair_traces_exact(accel_mps2: np.ndarray, step_mps: float, time_s: np.ndar
         k0, k1 = int(starts[b]), int(ends[b])
         tab = base[:, 0] + int(law[k0])  # (k,)
         if behind.any() and np.any(acc[tab[behind], np.minimum((u[behind, k0] / step_mps).astype(np.intp),
-                                                               g_size - 1)] <= A_MIN_MPS2):
+                                                               g_size - 1)] <= 0.0):
             return None
         psi0 = _time_at(f_tab, acc, step_mps, tab, u[:, k0]) - t[k0]
         phi = _time_at(f_tab, acc, step_mps, tab[:, None], v_ref[None, k0 + 1:k1 + 1]) - t[k0 + 1:k1 + 1]
