@@ -146,13 +146,13 @@ def test_shorter_ratio_saves_energy_on_urban_nedc(van_params):
     assert b["energy_battery_net_wh"] < a["energy_battery_net_wh"]
 
 
-def _driven_speeds_rk4(v_ref_mps, dt_s=1e-3, gears=None):
+def _driven_speeds_rk4(v_ref_mps, dt_s=1e-3, gears=None, final_ratio=4.3):
     """The speed samples the van drives on a 1 Hz trace (mass factor 1): each second, the trace's next
     sample or, if it cannot get there, where full power in its best gear (or the given gear of each
     second, 0 = neutral) takes it (RK4, 1 ms steps), written out from the Table 1 numbers and the chosen
     motor envelope with its 2 % taper above the speed limit (no project functions)."""
     m, g, mu, rho, cd, area, r = 1370.0, 9.81, 0.015, 1.225, 0.436, 2.15, 0.29
-    ratios = [x * 4.3 for x in (3.636, 1.9641, 1.428, 1.0, 0.801)]
+    ratios = [x * final_ratio for x in (3.636, 1.9641, 1.428, 1.0, 0.801)]
     eta, t_peak, p_peak, w_max = 0.95 * 0.95, 137.5, 25920.0, 386.0
 
     def accel(u, allowed):
@@ -225,3 +225,20 @@ def test_catch_up_in_the_prescribed_nedc_gears(van_params):
     got_kph = res.series["speed_mps"][start:] * 3.6
     np.testing.assert_allclose(got_kph, 0.5 * (expected_kph[1:] + expected_kph[:-1]), atol=1e-3)
     assert float(np.max(cyc.speed_kph[start:] - expected_kph)) > 5.0  # the case is not trivial
+
+
+def test_top_speed_at_the_motor_speed_limit_is_one_the_motor_holds(van_params, tmp_path):
+    """With final ratio 4.6 the 5th gear reaches the motor's speed limit (386 rad/s, 2 % taper) below the
+    power-limited top speed: on a 150 km/h plateau the van settles where the tapered torque meets the road
+    load (hand-written RK4 loop, 0.01 km/h), and the motor holds that speed (no torque shortfall)."""
+    t = np.arange(0.0, 241.0)
+    v_kph = np.minimum(t * 4.0, 150.0)
+    v_kph[-20:] = np.linspace(150.0, 0.0, 20)
+    cyc = load_cycle(write_cycle_csv(tmp_path / "plateau.csv", t, v_kph))
+    p = apply_overrides(van_params, UNIT_MASS_FACTOR).with_final_ratio(4.6)
+    res = run_backward(p, cyc, "schedule").series
+    expected_kph = _driven_speeds_rk4(v_kph / 3.6, final_ratio=4.6) * 3.6
+    plateau = slice(150, 215)  # settled at the top speed
+    np.testing.assert_allclose(res["speed_mps"][plateau] * 3.6,
+                               0.5 * (expected_kph[1:] + expected_kph[:-1])[plateau], atol=0.01)
+    assert np.max(res["shortfall_torque_nm"][plateau]) < 1e-3
