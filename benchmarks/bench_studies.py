@@ -34,7 +34,7 @@ def _bench_cycle(duration_s: float) -> Cycle:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
-    ap.add_argument("--forward-ratios", type=int, default=4)
+    ap.add_argument("--forward-ratios", type=int, default=4, help="final ratios of the forward sweep (0: skip it)")
     ap.add_argument("--forward-duration-s", type=float, default=1180.0)
     ap.add_argument("--forward-repeat", type=int, default=2)
     args = ap.parse_args()
@@ -60,6 +60,9 @@ def main() -> None:
     t, t_min = times_s(lambda: range_test.run_range(p, w3), args.repeat)
     print(f"range test on wltc3b, final ratio 4.3: {t:.3f} s median (target < 1 s)")
 
+    if args.forward_ratios < 1:
+        print("forward sweep scale-out: skipped (--forward-ratios 0)")
+        return
     try:
         check_model("forward")
     except TwinInputError as exc:

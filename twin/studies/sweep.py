@@ -14,6 +14,7 @@ cycle); the forward model runs one task per (cycle, ratio) through an executor.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -23,6 +24,7 @@ import numpy as np
 from twin.backward import sweep_backward
 from twin.config import VehicleParams
 from twin.cycles import Cycle
+from twin.errors import TwinInputError
 from twin.studies import DEFAULT_SCENE, check_model, new_figure, rows_to_csv, run_model
 
 OUTPUT_FILES = ("sweep.csv", "sweep.json", "sweep.png")
@@ -120,6 +122,8 @@ def run_sweep(params: VehicleParams, cycles: Sequence[Cycle], final_ratios: Sequ
     """
     check_model(model)
     frs = [float(x) for x in final_ratios]
+    if not frs or not all(math.isfinite(x) and x > 0.0 for x in frs):
+        raise TwinInputError(f"final ratios: need at least one, each finite and > 0, got {frs}")
     per_cycle: dict[str, list[dict[str, Any]]] = {}
     strategies: dict[str, str] = {}
     if model == "backward":
