@@ -305,40 +305,35 @@ def select_gears(c: Components, strategy: str, time_s: np.ndarray, dt_s: np.ndar
 TABLE_STEP_MPS = 0.1  # speed resolution of the full-power acceleration tables used by the trace repair [m/s]
 
 
-def _net_force_tables(c: Components, ratio_scale: np.ndarray | float, v_max_mps: float
-                      ) -> tuple[np.ndarray, np.ndarray]:
-    """Per gear (row 0 = neutral) the largest tractive force minus the level road load on a speed grid,
-    and the equivalent mass of each gear: a = (table(u) - F_grade) / m_eq.
+def _net_force_tables(c: Components, ratio_scale: np.ndarray | float, v_max_mps: float,
+                      gears: tuple[int, ...] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Per gear the largest tractive force minus the level road load on the speed grid
+    u_j = j TABLE_STEP_MPS up to v_max, and the equivalent mass of each gear: a = (table(u) - F_grade) / m_eq.
 
-    Shapes: (k, n_gears + 1, G) and (k, n_gears + 1) for k ratio scales (a scalar gives k = 1).
+    `gears`: the gear numbers (0 = neutral), default all with neutral first. Shapes (k, len(gears), G) and
+    (k, len(gears), 1) for k ratio scales (a scalar gives k = 1).
     """
     p = c.params
     r = p.vehicle.wheel_radius_m
     scale = np.atleast_1d(np.asarray(ratio_scale, dtype=float))
     u = np.arange(0.0, v_max_mps + 2 * TABLE_STEP_MPS, TABLE_STEP_MPS)
-    ratios = np.concatenate([[0.0], c.ratios])[None, :] * scale[:, None]  # (k, n+1)
-    f_avail = c.drive_torque_limit_nm(u[None, None, :] / r * ratios[:, :, None]) * ratios[:, :, None] * c.eta / r
-    table = f_avail - road_load.road_load_force_n(u, c.road)[None, None, :]
+    all_ratios = np.concatenate([[0.0], c.ratios])
+    ratios = (all_ratios if gears is None else all_ratios[list(gears)])[None, :, None] * scale[:, None, None]
+    table = c.drive_torque_limit_nm(u * (1.0 / r) * ratios)
+    table *= ratios * (c.eta / r)
+    table -= road_load.road_load_force_n(u, c.road)
     m_eq = p.vehicle.mass_kg * p.vehicle.mass_factor_wheels + c.inertias.motor_side_kg_m2 * (ratios / r) ** 2
     return table, m_eq
 
 
 def _full_power_accel(c: Components, ratio_scale: np.ndarray, v_max_mps: float,
                       gears: tuple[int, ...] | None = None) -> np.ndarray:
-    """Largest acceleration on a level road on the grid u_j = j TABLE_STEP_MPS up to v_max, per row (ratio
-    scale, (k,)): in the best gear, shape (k, G), or in each of `gears` (0 = neutral), shape (k, len, G).
-    The law of `_net_force_tables`, for the gears that matter only."""
-    p = c.params
-    r = p.vehicle.wheel_radius_m
-    u = np.arange(0.0, v_max_mps + 2 * TABLE_STEP_MPS, TABLE_STEP_MPS)
-    gear_ratios = c.ratios if gears is None else np.concatenate([[0.0], c.ratios])[list(gears)]
-    ratios = gear_ratios[None, :, None] * ratio_scale[:, None, None]  # (k, g, 1)
-    m_eq = p.vehicle.mass_kg * p.vehicle.mass_factor_wheels + c.inertias.motor_side_kg_m2 * (ratios / r) ** 2
-    acc = c.drive_torque_limit_nm(u * (1.0 / r) * ratios)
-    acc *= ratios * (c.eta / r)
-    acc -= road_load.road_load_force_n(u, c.road)
-    acc /= m_eq
-    return acc.max(axis=1) if gears is None else acc
+    """Largest acceleration on a level road on the grid of `_net_force_tables`, per row (ratio scale, (k,)):
+    in the best forward gear (`gears` None), shape (k, G), or in each of `gears`, shape (k, len, G)."""
+    table, m_eq = _net_force_tables(c, ratio_scale, v_max_mps, tuple(range(1, c.n_gears + 1)) if gears is None
+                                    else gears)
+    table /= m_eq
+    return table.max(axis=1) if gears is None else table
 
 
 def _full_power_time_table(accel_mps2: np.ndarray, step_mps: float) -> np.ndarray:
@@ -509,7 +504,7 @@ def repair_trace(c: Components, strategy: str, time_s: np.ndarray, speed_mps: np
     if not bad:
         return np.asarray(speed_mps, dtype=float)
     table, m_eq = _net_force_tables(c, ratio_scale, float(np.max(speed_mps)))
-    table, m_eq = table[0], m_eq[0]
+    table, m_eq = table[0], m_eq[0, :, 0]
     last = table.shape[-1] - 2
     v_ref = np.asarray(speed_mps, dtype=float).tolist()
     u = list(v_ref)
@@ -523,21 +518,13 @@ def repair_trace(c: Components, strategy: str, time_s: np.ndarray, speed_mps: np
         prescribed = [int(strategy.split(":")[1])] * n
     allowed = [(g,) for g in prescribed] if prescribed is not None else [tuple(range(1, c.n_gears + 1))] * n
     h = 1.0 / TABLE_STEP_MPS
-    if prescribed is None and not any(fg):
-        # level road and a free gear choice: fold the gears into one table of the best acceleration
-        best = (table * (1.0 / m_eq)[:, None])[1:].max(axis=0).tolist()
+    rows = table.tolist()
+    inv_m = (1.0 / m_eq).tolist()
 
-        def accel(x: float, k: int) -> float:
-            j = min(int(x * h), last)
-            return best[j] + (x * h - j) * (best[j + 1] - best[j])
-    else:
-        rows = table.tolist()
-        inv_m = (1.0 / m_eq).tolist()
-
-        def accel(x: float, k: int) -> float:
-            j = min(int(x * h), last)
-            f = x * h - j
-            return max((rows[g][j] + f * (rows[g][j + 1] - rows[g][j]) - fg[k]) * inv_m[g] for g in allowed[k])
+    def accel(x: float, k: int) -> float:
+        j = min(int(x * h), last)
+        f = x * h - j
+        return max((rows[g][j] + f * (rows[g][j + 1] - rows[g][j]) - fg[k]) * inv_m[g] for g in allowed[k])
 
     k, nxt = bad[0], 0
     while k < n:
@@ -573,10 +560,10 @@ def repair_traces(c: Components, strategy: str, time_s: np.ndarray, speed_mps: n
     if steps.size == 0:
         return u
     v_top = float(v_ref.max())
-    table, m_eq = _net_force_tables(c, ratio_scale, v_top)  # (k, n_gears + 1, G), (k, n_gears + 1)
+    table, m_eq = _net_force_tables(c, ratio_scale, v_top)  # (k, n_gears + 1, G), (k, n_gears + 1, 1)
     inv_m = 1.0 / m_eq
-    accel_tab = table * inv_m[:, :, None]  # acceleration on the level, per gear
-    grade_acc = np.asarray(grade_force_n, dtype=float)[None, None, :] * inv_m[:, :, None]  # (k, g, N)
+    accel_tab = table * inv_m  # acceleration on the level, per gear
+    grade_acc = np.asarray(grade_force_n, dtype=float)[None, None, :] * inv_m  # (k, g, N)
     last = table.shape[-1] - 2
     h = 1.0 / TABLE_STEP_MPS
     dt = np.diff(time_s)
@@ -588,15 +575,10 @@ def repair_traces(c: Components, strategy: str, time_s: np.ndarray, speed_mps: n
         prescribed = None
     rows = np.arange(k_rows)
     gear_idx = np.arange(1, table.shape[1])
-    flat_free = prescribed is None and not np.any(grade_force_n)
-    best = accel_tab[:, 1:, :].max(axis=1) if flat_free else None  # as in repair_trace: gears folded
 
     def accel(x: np.ndarray, k: int) -> np.ndarray:
         j = np.minimum((x * h).astype(np.intp), last)
         f = x * h - j
-        if best is not None:
-            b0 = best[rows, j]
-            return b0 + f * (best[rows, j + 1] - b0)
         if prescribed is not None:
             g = int(prescribed[k])
             t0 = accel_tab[rows, g, j]

@@ -242,3 +242,15 @@ def test_top_speed_at_the_motor_speed_limit_is_one_the_motor_holds(van_params, t
     np.testing.assert_allclose(res["speed_mps"][plateau] * 3.6,
                                0.5 * (expected_kph[1:] + expected_kph[:-1])[plateau], atol=0.01)
     assert np.max(res["shortfall_torque_nm"][plateau]) < 1e-3
+
+
+def test_graded_sweep_matches_single_runs(van_params):
+    """On a 2 % grade the catch-up is stepped (row by row in a run, across rows in a sweep): same numbers."""
+    cyc = load_cycle("wltc3b").with_grade(0.02)
+    frs = [3.0, 3.54, 4.3]
+    sw = sweep_backward(van_params, cyc, np.array(frs))
+    for fr, s in zip(frs, sw):
+        one = run_backward(van_params.with_final_ratio(fr), cyc).summary
+        assert one["trace"]["off_trace_s"] > 100  # the catch-up is exercised
+        assert s["energy_battery_net_wh"] == pytest.approx(one["energy_battery_net_wh"], rel=1e-12)
+        assert s["distance_km"] == pytest.approx(one["distance_km"], rel=1e-12)
