@@ -217,7 +217,7 @@ def cmd_topspeed(args: argparse.Namespace) -> int:
     params = _params(args)
     frs = parse_ratios(args.fr_spec if args.fr_spec is not None else DEFAULT_PAIR_FR)
     out = _check_outputs(args.out, study.OUTPUT_FILES, args.force)
-    result = study.run_topspeed(params, frs)
+    result = study.run_topspeed(params, frs, model=args.model, scene=args.scene)
     return _emit(args, result, study.format_text(result), out, lambda: study.write_outputs(out, result))
 
 
@@ -354,6 +354,7 @@ def register(subparsers: Any, common: Callable[[argparse.ArgumentParser], None])
     p = add("topspeed", "top speed per gear, road load and dyno unloaded (Fig. 8), and gradability",
             "twin topspeed --fr 4.3,3.54")
     _fr_option(p, DEFAULT_PAIR_FR)
+    _model_opts(p, gears=False)
     _outputs(p, topspeed.OUTPUT_FILES)
     p.set_defaults(func=cmd_topspeed)
 

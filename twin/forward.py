@@ -158,6 +158,7 @@ def run_forward(params: VehicleParams, cycle: Cycle, scene: str | Path = "scenes
         "wheel_speed_right_rad_s", "motor_speed_end_rad_s")}
     gear_log = np.zeros(n, dtype=np.int8)
     shifting_log = np.zeros(n, dtype=bool)
+    battery_flags = np.zeros((n, len(batt.StepFlags._fields)), dtype=bool)  # which battery limit bound
     full_pedal = np.zeros(n, dtype=bool)
     traj = np.zeros((n + 1, sim.model.nq), dtype=np.float64) if record_trajectory else None
     traj_eq = []
@@ -326,6 +327,7 @@ def run_forward(params: VehicleParams, cycle: Cycle, scene: str | Path = "scenes
         lg_bt[k] = p_acc
         lg_fd[k] = driver.force_desired_n
         lg_rr[k] = refused_w
+        battery_flags[k] = flags
         lg_wl[k] = qvel[v_wl]
         lg_wr[k] = qvel[v_wr]
         lg_we[k] = qvel[v_m]
@@ -362,6 +364,10 @@ def run_forward(params: VehicleParams, cycle: Cycle, scene: str | Path = "scenes
         idx = np.clip(np.searchsorted(cycle.time_s, t_abs, side="right") - 1, 0, len(cycle.phase) - 1)
         series["phase"] = np.asarray(cycle.phase, dtype=object)[idx]
     series["shifting"] = shifting_log
+    series["dt_s"] = np.full(n, dt_c)
+    for col, name in enumerate(batt.StepFlags._fields):
+        if name != "soc_limit":
+            series["battery_" + name] = battery_flags[:, col]
     series["speed_kph"] = series["speed_mps"] * MPS_TO_KPH
     summary = _summary(p, c, cycle, strategy, series, sums, ke0, ke1, e_sync, full_pedal, dt_c)
     summary["runtime_s"] = _time.perf_counter() - t_wall

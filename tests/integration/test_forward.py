@@ -165,3 +165,36 @@ def test_shifts_neither_inject_nor_remove_energy(ece_runs):
     s = ece_runs["forward"].summary
     assert s["n_shifts"] > 30
     assert abs(s["synchroniser_energy_wh"]) < 0.5
+
+
+def test_forward_top_speed_matches_the_power_balance(van_params):
+    """Measured on the MuJoCo dyno (full accelerator in 5th, final ratio 4.3): with the road load the van
+    settles where the 25.92 kW (times the driveline efficiency) meets F0 + F2 v^2, as computed here
+    (111.7 km/h, 0.3 km/h); unloaded it runs into the motor's speed limit, inside its 2 % taper."""
+    from twin.studies.topspeed import forward_top_speed_mps
+
+    v_l, settled_l = forward_top_speed_mps(van_params, 5, loaded=True, scene=str(DYNO))
+    v_u, settled_u = forward_top_speed_mps(van_params, 5, loaded=False, scene=str(DYNO))
+    assert settled_l and settled_u
+    f0, f2, p_wheel = 0.015 * 1370.0 * 9.81, 0.5 * 1.225 * 0.436 * 2.15, 25920.0 * 0.95 * 0.95
+    lo, hi = 20.0, 40.0  # bisection of p_wheel = (f0 + f2 v^2) v
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if (f0 + f2 * mid * mid) * mid < p_wheel else (lo, mid)
+    assert v_l * 3.6 == pytest.approx(lo * 3.6, abs=0.3)
+    v_limit = 386.0 * 0.29 / (0.801 * 4.3)  # 117.0 km/h at the nominal speed limit
+    assert v_limit <= v_u <= v_limit * 1.02
+
+
+def test_forward_range_ends_at_the_cut_off_like_the_backward(van_params):
+    """From 12 % SOC, WLTC-1 repeated: both models stop at the under-voltage cut-off, within 10 % of
+    each other in range (measured 29.1 vs 31.2 km: at 50 ms the forward model sees the power peaks that
+    first pull the voltage under the cut-off, the backward model their 1-s means)."""
+    from twin.studies.range_test import run_range
+
+    p = apply_overrides(van_params, ["battery.soc_initial=0.12"])
+    fwd = run_range(p, load_cycle("wltc1"), model="forward", scene=str(DYNO))
+    bwd = run_range(p, load_cycle("wltc1"), model="backward")
+    assert fwd["end_reason"] == bwd["end_reason"] == "under-voltage cut-off"
+    assert fwd["range_km"] == pytest.approx(bwd["range_km"], rel=0.10)
+    assert fwd["range_km"] > 5.0

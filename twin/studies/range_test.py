@@ -50,7 +50,7 @@ def battery_end_flags(series: dict[str, np.ndarray], soc_min: float) -> dict[str
     get = lambda k, default: np.asarray(series.get(k, np.full(n, default)), dtype=bool)  # noqa: E731
     return {
         "under-voltage cut-off": get("battery_under_voltage", False),
-        "over-current": get("battery_over_current", False),
+        "over-current": get("battery_over_current", False) & (np.asarray(series["battery_current_a"]) > 0.0),
         "power limit": ~get("battery_feasible", True),
         "SOC minimum": np.asarray(series["battery_soc"]) <= soc_min + SOC_TOL,
     }

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from twin.backward import sweep_backward
+from twin.backward import resolve_strategy, sweep_backward
 from twin.config import VehicleParams
 from twin.cycles import Cycle
 from twin.errors import TwinInputError
@@ -139,7 +139,7 @@ def run_sweep(params: VehicleParams, cycles: Sequence[Cycle], final_ratios: Sequ
         flat = ex.map(_forward_point, tasks)
         for k, cyc in enumerate(cycles):
             per_cycle[cyc.name] = flat[k * len(frs):(k + 1) * len(frs)]
-            strategies[cyc.name] = gear_strategy or params.gears.strategy
+            strategies[cyc.name] = resolve_strategy(params, cyc, gear_strategy)  # 'auto' resolved, as above
     out_cycles = {}
     for cyc in cycles:
         pts = per_cycle[cyc.name]

@@ -8,6 +8,12 @@ dyno; the twin's unloaded top speed in 5th is omega_max r / (i_5 i_fr) exactly.
 Gradability is eq. 8 (`twin.physics.vehicle.gradability_rad`) at steady speed, with the power the
 motor can give at the motor speed of that gear (envelope torque x speed), from 1 km/h to the
 gear's unloaded top speed. Negative values mean the van cannot hold that speed on the level.
+
+With ``model="forward"`` the top speeds are measured instead: the MuJoCo van on the dyno, in one
+gear at full accelerator from rest for FORWARD_RUN_S (the speed settles with a time constant of about
+25 s near the top), the last 10 s averaged; unloaded = the dyno's road load set to zero. The motor
+envelope's taper above its speed limit lets the measured speeds lie slightly above the analytic
+ones where the speed limit decides. Gradability stays eq. 8 in both cases.
 """
 
 from __future__ import annotations
@@ -20,9 +26,10 @@ import numpy as np
 
 from twin.checks import top_speed_mps
 from twin.components import build_components
-from twin.config import VehicleParams
+from twin.config import VehicleParams, apply_overrides
+from twin.cycles import Cycle
 from twin.physics import vehicle
-from twin.studies import new_figure, rows_to_csv
+from twin.studies import DEFAULT_SCENE, check_model, new_figure, rows_to_csv, run_model
 from twin.units import KPH_TO_MPS, MPS_TO_KPH
 
 OUTPUT_FILES = ("topspeed.csv", "gradability.csv", "topspeed.json", "topspeed.png")
@@ -30,6 +37,7 @@ CSV_COLUMNS = ("fr", "gear", "overall_ratio", "top_speed_loaded_kmh", "top_speed
                "max_grade_pct", "max_grade_speed_kmh")
 PAPER_TOP_SPEED_KMH = {4.3: 117.0, 3.54: 139.0}  # Sec. 6 / Fig. 8 (dyno measurements)
 SPEED_STEP_KMH = 1.0
+UNREACHABLE_KMH = 250.0  # the forward run's demand
 
 
 def gradability_curve(params: VehicleParams, total_ratio: float, speeds_mps: np.ndarray) -> np.ndarray:
@@ -40,23 +48,53 @@ def gradability_curve(params: VehicleParams, total_ratio: float, speeds_mps: np.
     return vehicle.gradability_rad(params, power_w, speeds_mps, 0.0, total_ratio)
 
 
-def run_topspeed(params: VehicleParams, final_ratios: Sequence[float]) -> dict[str, Any]:
-    """Top speeds (loaded, unloaded) and gradability curves per ratio and gear."""
+FORWARD_RUN_S = 240.0
+"""Length of a forward full-accelerator run [s]: the settling time near the top speed is about 25 s."""
+
+SETTLED_KMH = 0.05
+"""A forward top speed counts as settled when its last two 10-s means differ by less than this."""
+
+
+def forward_top_speed_mps(params: VehicleParams, gear: int, loaded: bool = True, scene: str = DEFAULT_SCENE
+                          ) -> tuple[float, bool]:
+    """The speed the forward model reaches in `gear` at full accelerator, and whether it settled."""
+    p = params if loaded else apply_overrides(
+        params, ["road_load.f0_n=0", "road_load.f1_n_per_mps=0", "road_load.f2_n_per_mps2=0"])
+    t = np.arange(0.0, FORWARD_RUN_S + 1.0)
+    demand = np.minimum(t * 10.0, UNREACHABLE_KMH) * KPH_TO_MPS  # a demand the van cannot meet: full pedal
+    res = run_model("forward", p, Cycle("full accelerator", t, demand, source="twin topspeed"), f"fixed:{gear}",
+                    scene)
+    ts, v = res.series["time_s"], res.series["speed_mps"]
+    last, before = v[ts >= FORWARD_RUN_S - 10.0], v[(ts >= FORWARD_RUN_S - 20.0) & (ts < FORWARD_RUN_S - 10.0)]
+    v_top = float(last.mean())
+    return v_top, abs(v_top - float(before.mean())) * MPS_TO_KPH < SETTLED_KMH
+
+
+def run_topspeed(params: VehicleParams, final_ratios: Sequence[float], model: str = "backward",
+                 scene: str = DEFAULT_SCENE) -> dict[str, Any]:
+    """Top speeds (loaded, unloaded) and gradability curves per ratio and gear; `model` 'backward' (the
+    envelope against the road load, analytic) or 'forward' (measured on the MuJoCo dyno)."""
+    check_model(model)
     gears, curves, best = [], [], []
+    unsettled = []
     for fr in final_ratios:
         p = params.with_final_ratio(fr)
         c = build_components(p)
         top_l, top_u = [], []
         for g, i in enumerate(c.ratios, start=1):
-            v_l = top_speed_mps(p, float(i), loaded=True)
-            v_u = top_speed_mps(p, float(i), loaded=False)
+            v_l = a_l = top_speed_mps(p, float(i), loaded=True)
+            v_u = a_u = top_speed_mps(p, float(i), loaded=False)
+            if model == "forward":
+                (v_l, ok_l), (v_u, ok_u) = (forward_top_speed_mps(p, g, loaded, scene) for loaded in (True, False))
+                unsettled += [f"fr {fr:g} gear {g} {name}" for name, ok in (("loaded", ok_l), ("unloaded", ok_u))
+                              if not ok]
             v = np.arange(SPEED_STEP_KMH, v_u * MPS_TO_KPH + 1e-9, SPEED_STEP_KMH) * KPH_TO_MPS
             psi = gradability_curve(p, float(i), v)
             grade_pct = 100.0 * np.tan(psi)
             k = int(np.nanargmax(grade_pct)) if v.size else 0
             gears.append({"fr": float(fr), "gear": g, "overall_ratio": float(i),
                           "top_speed_loaded_kmh": v_l * MPS_TO_KPH, "top_speed_unloaded_kmh": v_u * MPS_TO_KPH,
-                          "limited_by": "motor speed limit" if v_u - v_l < 0.01 else "power against the road load",
+                          "limited_by": "motor speed limit" if a_u - a_l < 0.01 else "power against the road load",
                           "max_grade_pct": float(grade_pct[k]) if v.size else None,
                           "max_grade_speed_kmh": float(v[k] * MPS_TO_KPH) if v.size else None})
             curves.append({"fr": float(fr), "gear": g, "speed_kmh": (v * MPS_TO_KPH).tolist(),
@@ -67,7 +105,8 @@ def run_topspeed(params: VehicleParams, final_ratios: Sequence[float]) -> dict[s
                      "gear_loaded": int(np.argmax(top_l)) + 1,
                      "top_speed_unloaded_kmh": max(top_u) * MPS_TO_KPH, "gear_unloaded": int(np.argmax(top_u)) + 1,
                      "paper_kmh": PAPER_TOP_SPEED_KMH.get(round(float(fr), 2))})
-    return {"final_ratios": [float(f) for f in final_ratios], "gears": gears, "max": best, "gradability": curves}
+    return {"model": model, "final_ratios": [float(f) for f in final_ratios], "gears": gears, "max": best,
+            "gradability": curves, "unsettled": unsettled}
 
 
 def figure(result: dict[str, Any], which: Sequence[str] = ("top", "gradability")):  # noqa: ANN201
@@ -132,7 +171,8 @@ def write_outputs(out_dir: str | Path, result: dict[str, Any]) -> list[Path]:
 
 def format_text(result: dict[str, Any]) -> str:
     """The top-speed table and the maximum gradability per gear."""
-    lines = [f"{'fr':>5} {'gear':>4} {'ratio':>7} {'loaded km/h':>11} {'unloaded km/h':>13} {'max grade %':>11} "
+    lines = [f"top speeds: {'measured on the forward (MuJoCo) dyno' if result.get('model') == 'forward' else 'motor envelope against the road load'}",
+             f"{'fr':>5} {'gear':>4} {'ratio':>7} {'loaded km/h':>11} {'unloaded km/h':>13} {'max grade %':>11} "
              f"{'at km/h':>7}  limited by"]
     for g in result["gears"]:
         lines.append(f"{g['fr']:5.2f} {g['gear']:>4} {g['overall_ratio']:7.3f} {g['top_speed_loaded_kmh']:11.1f} "
@@ -143,4 +183,7 @@ def format_text(result: dict[str, Any]) -> str:
         lines.append(f"final ratio {b['fr']:g}: top speed {b['top_speed_loaded_kmh']:.1f} km/h with the road load "
                      f"(gear {b['gear_loaded']}), {b['top_speed_unloaded_kmh']:.1f} km/h unloaded "
                      f"(gear {b['gear_unloaded']}){paper}")
+    if result.get("unsettled"):
+        lines.append(f"warning: not settled after {FORWARD_RUN_S:.0f} s at full accelerator: "
+                     + ", ".join(result["unsettled"]))
     return "\n".join(lines)
