@@ -187,14 +187,14 @@ def test_forward_top_speed_matches_the_power_balance(van_params):
 
 
 def test_forward_range_ends_at_the_cut_off_like_the_backward(van_params):
-    """From 12 % SOC, WLTC-1 repeated: both models stop at the under-voltage cut-off, within 10 % of
-    each other in range (measured 29.1 vs 31.2 km: at 50 ms the forward model sees the power peaks that
-    first pull the voltage under the cut-off, the backward model their 1-s means)."""
+    """From 5 % SOC, WLTC-1 repeated: both models stop at the under-voltage cut-off, within 5 % of each
+    other in range (measured 10.72 and 10.73 km; from 12 % SOC 29.1 and 31.2 km: at 50 ms the forward
+    model sees the power peaks that first pull the voltage under the cut-off, the backward their 1-s means)."""
     from twin.studies.range_test import run_range
 
-    p = apply_overrides(van_params, ["battery.soc_initial=0.12"])
+    p = apply_overrides(van_params, ["battery.soc_initial=0.05"])
     fwd = run_range(p, load_cycle("wltc1"), model="forward", scene=str(DYNO))
     bwd = run_range(p, load_cycle("wltc1"), model="backward")
     assert fwd["end_reason"] == bwd["end_reason"] == "under-voltage cut-off"
-    assert fwd["range_km"] == pytest.approx(bwd["range_km"], rel=0.10)
+    assert fwd["range_km"] == pytest.approx(bwd["range_km"], rel=0.05)
     assert fwd["range_km"] > 5.0
