@@ -894,7 +894,8 @@ def run_warnings(summary: dict[str, Any]) -> list[str]:
             f"{tr['off_trace_s']:.0f} s, up to {tr['max_behind_kmh']:.1f} km/h slower, "
             f"{tr['distance_deficit_m']:.0f} m short; energies are those of the trace it drives")
     if tr.get("battery_limit_s", 0) > 0:
-        w.append(f"the battery is outside its current/voltage limits for {tr['battery_limit_s']:.0f} s")
+        w.append(f"the battery is at a current, voltage or power limit for {tr['battery_limit_s']:.0f} s (in "
+                 f"braking the regeneration is cut back to what it takes; the friction brakes brake the rest)")
     if abs(summary["audit_residual_pct"]) > 0.01:
         w.append(f"energy audit residual {summary['audit_residual_pct']:.4f} % exceeds 0.01 %")
     return w
