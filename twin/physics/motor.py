@@ -657,10 +657,7 @@ class MotorMap:
         if w.size and float(w.min()) < 0.0:
             t = np.where(w < 0.0, -t, t)
             w = np.abs(w)
-        steps = self.__dict__.get("_steps")
-        if steps is None:
-            steps = (_uniform_step(self.speed_rad_s), _uniform_step(self.torque_nm))
-            object.__setattr__(self, "_steps", steps)
+        steps = self._grid_steps
         i, u = _bracket(self.speed_rad_s, w, steps[0])
         j, v = _bracket(self.torque_nm, t, steps[1])
         flat = self.loss_grid_w.reshape(-1)  # node (i, j) at i * n_t + j: one gather per corner
@@ -701,11 +698,7 @@ class MotorMap:
         t0 = np.asarray(torque_from_nm, dtype=float)
         if w.size == 0:
             return t0.copy()
-        steps = self.__dict__.get("_steps")
-        if steps is None:
-            self.loss_w(0.0, 0.0)  # caches the grid steps
-            steps = self.__dict__["_steps"]
-        i, u = _bracket(self.speed_rad_s, w, steps[0])
+        i, u = _bracket(self.speed_rad_s, w, self._grid_steps[0])
         grid = self.loss_grid_w
         nodes = self.torque_nm[None, :]
         p_nodes = (1.0 - u)[:, None] * grid[i] + u[:, None] * grid[i + 1] + nodes * w[:, None]  # (m, n_t)
@@ -731,7 +724,7 @@ class MotorMap:
         tq = torque_nm
         if w < 0.0:
             w, tq = -w, -tq
-        ds, dtq = self._scalar_steps
+        ds, dtq = self._grid_steps
         if ds is not None and dtq is not None:  # uniform grid: the cell by arithmetic
             i = min(max(int((w - s[0]) / ds), 0), len(s) - 2)
             j = min(max(int((tq - t[0]) / dtq), 0), len(t) - 2)
@@ -754,7 +747,8 @@ class MotorMap:
         return cached
 
     @property
-    def _scalar_steps(self) -> tuple[float | None, float | None]:
+    def _grid_steps(self) -> tuple[float | None, float | None]:
+        """The spacing of the speed and torque grids (None where not uniform), computed once."""
         cached = self.__dict__.get("_ss")
         if cached is None:
             cached = (_uniform_step(self.speed_rad_s), _uniform_step(self.torque_nm))
