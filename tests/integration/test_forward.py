@@ -170,7 +170,9 @@ def test_shifts_neither_inject_nor_remove_energy(ece_runs):
 def test_forward_top_speed_matches_the_power_balance(van_params):
     """Measured on the MuJoCo dyno (full accelerator in 5th, final ratio 4.3): with the road load the van
     settles where the 25.92 kW (times the driveline efficiency) meets F0 + F2 v^2, as computed here
-    (111.7 km/h, 0.3 km/h); unloaded it runs into the motor's speed limit, inside its 2 % taper."""
+    (111.7 km/h, 0.3 km/h). Unloaded, only losses proportional to the torque resist, so it runs to the end of
+    the envelope's 2 % taper above the speed limit, where the motor torque reaches 0: 1.02 x the limit (it
+    settles on that point to rounding, 1e-13 relative with MuJoCo 4.1.0; the bound allows 1e-9)."""
     from twin.studies.topspeed import forward_top_speed_mps
 
     v_l, settled_l = forward_top_speed_mps(van_params, 5, loaded=True, scene=str(DYNO))
@@ -183,7 +185,7 @@ def test_forward_top_speed_matches_the_power_balance(van_params):
         lo, hi = (mid, hi) if (f0 + f2 * mid * mid) * mid < p_wheel else (lo, mid)
     assert v_l * 3.6 == pytest.approx(lo * 3.6, abs=0.3)
     v_limit = 386.0 * 0.29 / (0.801 * 4.3)  # 117.0 km/h at the nominal speed limit
-    assert v_limit <= v_u <= v_limit * 1.02
+    assert v_limit < v_u <= v_limit * 1.02 * (1.0 + 1e-9)
 
 
 def test_forward_range_ends_at_the_cut_off_like_the_backward(van_params):
