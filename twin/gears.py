@@ -80,7 +80,6 @@ The tests check this case and random schedules against a plain loop.
 from __future__ import annotations
 
 import bisect
-import functools
 import math
 import re
 from dataclasses import dataclass
@@ -360,23 +359,24 @@ class ShiftSchedule:
         v_kph = np.asarray(speed_mps, dtype=float) * MPS_TO_KPH
         if np.isnan(v_kph).any():
             raise TwinInputError("speed_mps must not contain NaN")
-        up, down = _threshold_array(self.upshift_kph), _threshold_array(self.downshift_kph)
         moving = v_kph >= STANDSTILL_KPH
-        g_min = np.searchsorted(up, v_kph, side="right").astype(np.int64)
-        g_min *= moving  # 0 at standstill, then + 1: the range [1, 1]
-        g_min += 1
-        g_max = np.searchsorted(down, v_kph, side="right").astype(np.int64)
-        g_max *= moving
-        g_max += 1
-        return g_min, g_max
+        out = []
+        for kph in (self.upshift_kph, self.downshift_kph):
+            g = _thresholds_reached(kph, v_kph)
+            g *= moving  # 0 at standstill, then + 1: the range [1, 1]
+            g += 1
+            out.append(g.astype(np.int64))
+        return out[0], out[1]
 
 
-@functools.lru_cache(maxsize=64)
-def _threshold_array(kph: tuple[float, ...]) -> np.ndarray:
-    """Shift speeds as a read-only array (made once per schedule)."""
-    out = np.asarray(kph, dtype=float)
-    out.flags.writeable = False
-    return out
+def _thresholds_reached(kph: tuple[float, ...], v_kph: np.ndarray) -> np.ndarray:
+    """How many of the increasing shift speeds `kph` each speed has reached (v >= u_k), as uint8: the
+    value of np.searchsorted(kph, v, side="right"), by one comparison per threshold (a schedule has a
+    handful), which is some ten times faster than the search on a sweep's (ratios x intervals) block."""
+    count = np.zeros(v_kph.shape, dtype=np.uint8)
+    for u in kph:
+        count += (v_kph >= u).view(np.uint8)
+    return count
 
 
 DEFAULT_SHIFT_SCHEDULE: Final[ShiftSchedule] = ShiftSchedule()
@@ -404,9 +404,12 @@ def _schedule_gears_narrow(lo: np.ndarray, hi: np.ndarray, g0: int) -> np.ndarra
     b_new = two & (prev_lo > lo)
     keep[..., 0] = False  # the first sample decides from the initial gear
     b_new[..., 0] = two[..., 0] & (g0 > lo[..., 0])
-    idx = np.where(keep, 0, np.arange(lo.shape[-1]))
+    n = lo.shape[-1]
+    idx = np.where(keep, 0, np.arange(n))
     np.maximum.accumulate(idx, axis=-1, out=idx)
-    return lo + np.take_along_axis(b_new, idx, axis=-1)
+    if idx.ndim > 1:  # the deciding sample's flat index: one gather instead of take_along_axis
+        idx += (np.arange(idx.size // n) * n).reshape(idx.shape[:-1] + (1,))
+    return lo + b_new.reshape(-1).take(idx)
 
 
 def schedule_gears_vectorised(

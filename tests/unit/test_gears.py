@@ -249,6 +249,21 @@ def test_schedule_vectorised_matches_loop_on_random_traces() -> None:
         assert [shifter.update(v) for v in (v_kph / 3.6).tolist()] == expected, f"trial {trial}"
 
 
+def test_schedule_vectorised_rows_match_the_loop_row_by_row() -> None:
+    """A 2-D block (one trace per row, as a sweep passes the driven traces) gives each row the gears of
+    the plain loop on that row alone."""
+    rng = np.random.default_rng(7)
+    for trial in range(20):
+        schedule = DEFAULT_SHIFT_SCHEDULE if trial % 2 else _random_schedule(rng, 5)
+        n = int(rng.integers(1, 300))
+        v_kph = np.clip(np.cumsum(rng.normal(0.0, 6.0, (6, n)), axis=1) + rng.uniform(0, 80, (6, 1)), -2.0, 150.0)
+        v_kph[rng.random((6, n)) < 0.05] = 0.0
+        got = schedule_gears_vectorised(v_kph / 3.6, schedule, initial_gear=2)
+        for row in range(6):
+            expected = _reference_loop(v_kph[row], schedule.upshift_kph, schedule.downshift_kph, 2)
+            assert got[row].tolist() == expected, f"trial {trial} row {row}"
+
+
 @pytest.mark.parametrize("name", ["nedc", "wltc_class1", "wltc_class2", "wltc_class3a", "wltc_class3b"])
 def test_schedule_vectorised_matches_loop_on_real_cycles(name: str) -> None:
     _, v_kph = _trace(name)
