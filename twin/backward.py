@@ -84,6 +84,50 @@ def _rows(x: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
     return np.broadcast_to(x, shape)
 
 
+class _Picked:
+    """The elements of (k, N) arrays where a mask is set, addressed by flat index: a gather or scatter is
+    then one 1-D take or put, about three times faster than numpy's indexing by a (rows, cols) tuple
+    (measured on a sweep block of 15 x 1800: 6.6 against 23.5 us per gather of a fifth of the samples)."""
+
+    __slots__ = ("shape", "flat", "_rc")
+
+    def __init__(self, mask: np.ndarray) -> None:
+        self.shape = mask.shape
+        self.flat = np.flatnonzero(mask)
+        self._rc: tuple[np.ndarray, np.ndarray] | None = None
+
+    @property
+    def size(self) -> int:
+        return int(self.flat.size)
+
+    def rows_cols(self) -> tuple[np.ndarray, np.ndarray]:
+        """(row, column) of each picked element."""
+        if self._rc is None:
+            self._rc = np.divmod(self.flat, self.shape[-1])
+        return self._rc
+
+    def get(self, x: np.ndarray) -> np.ndarray:
+        """`x` (broadcastable to the (k, N) shape) at the picked elements, as a 1-D array."""
+        x = np.asarray(x)
+        k, n = self.shape
+        if x.shape == self.shape and x.flags.c_contiguous:
+            return x.reshape(-1).take(self.flat)
+        if x.ndim == 0:
+            return np.full(self.flat.size, x)
+        if x.shape[-1] == n and (x.ndim == 1 or x.shape[0] == 1 or x.strides[0] == 0):  # one row for all
+            return (x if x.ndim == 1 else x[0]).take(self.rows_cols()[1] if k > 1 else self.flat)
+        if x.ndim == 2 and x.shape[-1] == 1 and (n > 1 or x.shape[0] == k):  # one value per row
+            return x[:, 0].take(self.rows_cols()[0]) if x.shape[0] == k else np.full(self.flat.size, x[0, 0])
+        return _rows(x, self.shape)[self.rows_cols()]
+
+    def put(self, target: np.ndarray, values: np.ndarray) -> None:
+        """Write `values` into the picked elements of `target`, a (k, N) array, in place."""
+        if target.flags.c_contiguous:
+            target.reshape(-1)[self.flat] = values
+        else:
+            target[self.rows_cols()] = values
+
+
 def wheel_force_demand_n(c: Components, speed_mps: np.ndarray, accel_mps2: np.ndarray,
                          grade: np.ndarray) -> np.ndarray:
     """Force the wheels must deliver to follow the trace: road load + grade + wheel-side inertia [N]."""
@@ -260,29 +304,28 @@ def select_gears(c: Components, strategy: str, time_s: np.ndarray, dt_s: np.ndar
             # the kick-down depends on the interval's inputs and scheduled gear alone: where both are as
             # before and the schedule gives the gear kept then, that gear stands (it was feasible, or none was)
             kept, same = previous
-            todo = np.nonzero(moving & ~(same & (sel == kept)))
+            todo = _Picked(moving & ~(same & (sel == kept)))
             out = np.where(moving, kept, 1)
-            s_t = sel[todo]
-            v_t, a_t = _rows(v, shape)[todo], _rows(a, shape)[todo]
-            tw_t, sc_t = wheel_torque_nm[todo], _rows(final_ratio_scale, shape)[todo]
+            s_t = todo.get(sel)
+            v_t, a_t = todo.get(v), todo.get(a)
+            tw_t, sc_t = todo.get(wheel_torque_nm), todo.get(final_ratio_scale)
             ok = _feasible_by_gear(c, v_t, a_t, tw_t, c.ratios[s_t - 1] * sc_t)
             bad = np.flatnonzero(~ok)
             if bad.size:
                 s_t = np.array(s_t)
                 s_t[bad] = _nearest_feasible(s_t[bad], _feasible_by_gear(
                     c, v_t[bad], a_t[bad], tw_t[bad], c.ratios[:, None] * sc_t[bad]), all_infeasible=True)
-            out[todo] = s_t
+            todo.put(out, s_t)
             return out
         ok = _feasible_by_gear(c, v, a, wheel_torque_nm, np.concatenate([[1.0], c.ratios])[sel] * final_ratio_scale)
-        bad = np.nonzero(~ok & moving)
-        if bad[0].size == 0:
+        bad = _Picked(~ok & moving)
+        if bad.size == 0:
             return np.where(moving, sel, 1)
-        v2, a2 = _rows(v, shape)[bad], _rows(a, shape)[bad]
-        sub = _nearest_feasible(sel[bad], _feasible_by_gear(
-            c, v2, a2, wheel_torque_nm[bad], c.ratios[:, None] * _rows(final_ratio_scale, shape)[bad]),
+        sub = _nearest_feasible(bad.get(sel), _feasible_by_gear(
+            c, bad.get(v), bad.get(a), bad.get(wheel_torque_nm), c.ratios[:, None] * bad.get(final_ratio_scale)),
             all_infeasible=True)
         out = np.where(moving, sel, 1)
-        out[bad] = sub
+        bad.put(out, sub)
         return out
     elif strategy == "optimal":
         per = powertrain_point(c, v[None], a[None], wheel_torque_nm[None], np.broadcast_to(ratios, (n,) + shape))
@@ -652,26 +695,23 @@ def _repair_speeds(c: Components, strategy: str, time_s: np.ndarray, speed_mps: 
 def _patch(c: Components, pt: dict[str, np.ndarray], mask: np.ndarray, v: np.ndarray, a: np.ndarray,
            t_w: np.ndarray, ratio: np.ndarray, regen_ok: np.ndarray, rotor: tuple) -> None:
     """Solve the operating points again where `mask` (k, N) is set, in place in `pt`."""
-    idx = np.nonzero(mask)
-    shape = mask.shape
-    w_s, w_e, dt_s = (_rows(x, shape)[idx] for x in rotor)
-    sub = powertrain_point(c, *(_rows(x, shape)[idx] for x in (v, a, t_w, ratio, regen_ok)),
-                           rotor=(w_s, w_e, dt_s))
+    pick = _Picked(mask)
+    w_s, w_e, dt_s = (pick.get(x) for x in rotor)
+    sub = powertrain_point(c, *(pick.get(x) for x in (v, a, t_w, ratio, regen_ok)), rotor=(w_s, w_e, dt_s))
     for key, val in sub.items():
-        pt[key][idx] = val
+        pick.put(pt[key], val)
 
 
-def _regen_share_accepted(c: Components, idx: tuple, t_new: np.ndarray, t_in: np.ndarray, v: np.ndarray,
+def _regen_share_accepted(c: Components, pick: _Picked, t_new: np.ndarray, t_in: np.ndarray, v: np.ndarray,
                           t_w: np.ndarray, ratio: np.ndarray, regen_ok: np.ndarray) -> np.ndarray:
-    """`regen_ok` with, at `idx`, the share of the regenerative braking target that the motor torque
-    `t_new` (t_in the rotor's inertia torque) carries: the record of how far regeneration was cut back."""
-    shape = regen_ok.shape
+    """`regen_ok` with, at the `pick`ed elements, the share of the regenerative braking target that the
+    motor torque `t_new` (t_in the rotor's inertia torque) carries: the record of how far regeneration was
+    cut back."""
     full = driveline.input_torque_from_wheel_nm(
-        braking.regen_target_wheel_torque_nm(_rows(t_w, shape)[idx], _rows(v, shape)[idx],
-                                             c.params.braking), _rows(ratio, shape)[idx], c.eta)
+        braking.regen_target_wheel_torque_nm(pick.get(t_w), pick.get(v), c.params.braking), pick.get(ratio), c.eta)
     share = np.divide(t_new - t_in, full, out=np.zeros_like(full), where=full < 0.0)  # gearbox torque at share 1
     out = np.array(regen_ok, dtype=float)
-    out[idx] = np.minimum(np.maximum(share, 0.0), regen_ok[idx])
+    pick.put(out, np.minimum(np.maximum(share, 0.0), pick.get(regen_ok)))
     return out
 
 
@@ -747,18 +787,18 @@ def _evaluate(c: Components, cycle: Cycle, strategy: str, fr_scale: np.ndarray, 
         # torque that gives exactly that electrical power (the inverse of the loss map), and the rest of
         # the operating point from it; `regen_allowed` records the share of the regenerative target it
         # carries. The battery's solution stands: with the power it accepted, its currents are the same.
-        idx = np.nonzero(limited)
-        p_acc = pt["motor_power_elec_w"][idx] * frac[idx]
-        t_new = c.motor_map.generating_torque_for_power_nm(pt["motor_speed_rad_s"][idx], p_acc,
-                                                           pt["motor_torque_nm"][idx])
-        t_in = pt["motor_torque_nm"][idx] - pt["gearbox_input_torque_nm"][idx]  # t_gb = t_m - t_in (geared)
-        regen_ok = _regen_share_accepted(c, idx, t_new, t_in, v, t_w, ratio, regen_ok)
-        sub = with_motor_torque(c, _rows(v, shape)[idx], _rows(t_w, shape)[idx],
-                                _rows(ratio, shape)[idx], pt["gearbox_input_speed_rad_s"][idx],
-                                pt["motor_speed_rad_s"][idx], t_in, t_new)
+        pick = _Picked(limited)
+        p_acc = pick.get(pt["motor_power_elec_w"]) * pick.get(frac)
+        t_m_old = pick.get(pt["motor_torque_nm"])
+        w_mot = pick.get(pt["motor_speed_rad_s"])
+        t_new = c.motor_map.generating_torque_for_power_nm(w_mot, p_acc, t_m_old)
+        t_in = t_m_old - pick.get(pt["gearbox_input_torque_nm"])  # t_gb = t_m - t_in (geared)
+        regen_ok = _regen_share_accepted(c, pick, t_new, t_in, v, t_w, ratio, regen_ok)
+        sub = with_motor_torque(c, pick.get(v), pick.get(t_w), pick.get(ratio),
+                                pick.get(pt["gearbox_input_speed_rad_s"]), w_mot, t_in, t_new)
         sub["motor_torque_demand_nm"] = t_new
         for key, val in sub.items():
-            pt[key][idx] = val
+            pick.put(pt[key], val)
     pt["speed_mps"] = v
     pt["accel_mps2"] = a
     pt["speed_samples_mps"] = speeds
