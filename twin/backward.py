@@ -390,9 +390,13 @@ def _full_power_time_table(accel_mps2: np.ndarray, step_mps: float) -> np.ndarra
     a0, a1 = accel_mps2[..., :-1], accel_mps2[..., 1:]
     d = a1 - a0
     with np.errstate(divide="ignore", invalid="ignore"):
-        flat = np.abs(d) <= 1e-9 * np.abs(a0)
-        cell = np.where(flat, step_mps / a0, step_mps * np.log(a1 / a0) / np.where(flat, 1.0, d))
-    cell[(a0 <= 0.0) | (a1 <= 0.0)] = np.inf
+        cell = np.log(a1 / a0)
+        cell *= step_mps
+        cell /= d  # step ln(a1/a0) / (a1 - a0)
+        np.copyto(cell, step_mps / a0, where=np.abs(d) <= 1e-9 * np.abs(a0))  # its limit on a flat cell
+        stuck = a0 <= 0.0
+        stuck |= a1 <= 0.0
+    np.copyto(cell, np.inf, where=stuck)
     out = np.zeros(accel_mps2.shape)
     np.cumsum(cell, axis=-1, out=out[..., 1:])
     return out
@@ -411,11 +415,17 @@ def _time_at(f_tab: np.ndarray, acc: np.ndarray, step_mps: float, rows: np.ndarr
     slope = a_flat.take(k + 1) - a0
     slope *= 1.0 / step_mps
     with np.errstate(divide="ignore", invalid="ignore"):
-        z = slope * x / a0
-        small = np.abs(z) <= 1e-9  # ln(1 + z) / slope -> x / a0
-        d_f = np.where(small, x / a0, np.log1p(np.where(small, 0.0, z)) / np.where(small, 1.0, slope))
-    d_f = np.where((a0 <= 0.0) | (z <= -1.0), np.inf, d_f)  # at or past the speed where a reaches 0
-    return f_tab.reshape(-1).take(k) + np.where(x == 0.0, 0.0, d_f)
+        q = x / a0  # the time at the cell's starting acceleration
+        z = slope * q
+        d_f = np.log1p(z)
+        d_f /= slope  # ln(1 + z) / slope
+        np.copyto(d_f, q, where=np.abs(z) <= 1e-9)  # its limit x / a0 (also where slope = 0)
+        past = z <= -1.0
+        past |= a0 <= 0.0
+    np.copyto(d_f, np.inf, where=past)  # at or past the speed where a reaches 0
+    np.copyto(d_f, 0.0, where=x == 0.0)  # on a grid node
+    d_f += f_tab.reshape(-1).take(k)
+    return d_f
 
 
 def _speed_at(f_tab: np.ndarray, acc: np.ndarray, step_mps: float, rows: np.ndarray, tau: np.ndarray) -> np.ndarray:
