@@ -998,7 +998,9 @@ def run_backward(params: VehicleParams, cycle: Cycle, gear_strategy: str | None 
 SWEEP_BLOCK_SAMPLES = 27_000
 """Rows x intervals that `sweep_backward` evaluates at once: 15 final ratios of a WLTC (about 0.2 MB per
 array, so the working set stays in the CPU cache). Measured on the 2-core VM, 100 ratios x 3 cycles, best
-of 5: 0.17 s in blocks of 27 000 samples, 0.18 s at 18 000 and 48 000, 0.19 s at 72 000."""
+of 5: 0.17 s in blocks of 27 000 samples, 0.18 s at 18 000 and 48 000, 0.19 s at 72 000. On the slower
+VM of 2026-12-17, median of 7: 0.21-0.22 s at 27 000, 0.23 s at 18 000, 0.22 s at 36 000 and 54 000, 0.28 s
+at 9 000."""
 
 
 def sweep_backward(params: VehicleParams, cycle: Cycle, final_ratios: np.ndarray,
