@@ -116,7 +116,7 @@ class _Picked:
             return np.full(self.flat.size, x)
         if x.shape[-1] == n and (x.ndim == 1 or x.shape[0] == 1 or x.strides[0] == 0):  # one row for all
             return (x if x.ndim == 1 else x[0]).take(self.rows_cols()[1] if k > 1 else self.flat)
-        if x.ndim == 2 and x.shape[-1] == 1 and (n > 1 or x.shape[0] == k):  # one value per row
+        if x.ndim == 2 and x.shape[-1] == 1:  # one value per row, or one for all
             return x[:, 0].take(self.rows_cols()[0]) if x.shape[0] == k else np.full(self.flat.size, x[0, 0])
         return _rows(x, self.shape)[self.rows_cols()]
 

@@ -360,13 +360,14 @@ class ShiftSchedule:
         if np.isnan(v_kph).any():
             raise TwinInputError("speed_mps must not contain NaN")
         moving = v_kph >= STANDSTILL_KPH
-        out = []
-        for kph in (self.upshift_kph, self.downshift_kph):
+
+        def gear_bound(kph: tuple[float, ...]) -> np.ndarray:
             g = _thresholds_reached(kph, v_kph)
             g *= moving  # 0 at standstill, then + 1: the range [1, 1]
             g += 1
-            out.append(g.astype(np.int64))
-        return out[0], out[1]
+            return g.astype(np.int64)
+
+        return gear_bound(self.upshift_kph), gear_bound(self.downshift_kph)  # g_min, g_max
 
 
 def _thresholds_reached(kph: tuple[float, ...], v_kph: np.ndarray) -> np.ndarray:
