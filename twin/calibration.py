@@ -36,6 +36,9 @@ FORWARD_CHECK_TOLERANCE_PCT = 2.0
 """`forward_check` confirms a fit when the forward model with the fitted set misses the measured net battery
 energy by at most this much (%) on every run: forward and backward agree within 1.8 % on the bundled cycles
 (README), so a larger miss is more than the two models' own difference."""
+WORSE_SLACK_PCT = 0.005
+"""A fit makes a validation figure worse when it moves the model's error away from the test by more than this
+(percentage points): half the last digit the tables print, so that "worse" never reads as two equal numbers."""
 TABLE_ENERGIES = ("battery_discharge_wh", "battery_regen_wh", "battery_net_wh", "wheel_positive_wh")
 """The energies of the before/after and forward-check tables (their model-vs-test difference in %)."""
 DEFAULT_RELATIVE_BOUND = 0.5
@@ -307,6 +310,28 @@ def figure_row(fig: dict[str, Any]) -> dict[str, float | None]:
     return row
 
 
+def validation_verdicts(before_after: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per run of a before/after table (`twin calibrate`): whether the fit made its validation better or
+    worse, judged by the net battery energy's error against the test (the figure a calibration is for);
+    runs without battery power are left out."""
+    out = []
+    for row in before_after:
+        b, a = row.get("battery_net_wh_diff_pct", [None, None])
+        if b is None or a is None:
+            continue
+        out.append({"run": row["run"], "before_pct": b, "after_pct": a,
+                    "worse": bool(abs(a) > abs(b) + WORSE_SLACK_PCT)})
+    return out
+
+
+def verdict_text(v: dict[str, Any]) -> str:
+    """One line: what the fit did to a run's validation."""
+    word = ("worse" if v["worse"] else "better" if abs(v["after_pct"]) < abs(v["before_pct"]) - WORSE_SLACK_PCT
+            else "neither better nor worse")
+    return (f"the fit made the validation {word} on {v['run']}: net battery energy off the test by "
+            f"{v['before_pct']:+.2f} % before, {v['after_pct']:+.2f} % after")
+
+
 def forward_check(prob: _Problem, x_start: np.ndarray, x_fit: np.ndarray, backward_start: list[dict[str, Any]],
                   backward_fit: list[dict[str, Any]], scene: str, tolerance_pct: float = FORWARD_CHECK_TOLERANCE_PCT
                   ) -> dict[str, Any]:
@@ -314,8 +339,9 @@ def forward_check(prob: _Problem, x_start: np.ndarray, x_fit: np.ndarray, backwa
 
     Each run is validated as `twin validate --model forward` does it (`twin.validation.validate_run`:
     the run's gears, the forward model's own speed averaging, no look-ahead). A run confirms the fit when
-    the forward model with the fitted set misses its net battery energy by at most `tolerance_pct`;
-    the check confirms it when every run that logs battery power does (None: no run does).
+    the forward model with the fitted set misses its net battery energy by at most `tolerance_pct` and
+    by no more than with the start set (`WORSE_SLACK_PCT`); the check confirms it when every run that logs
+    battery power does (None: no run does), and contradicts it otherwise.
     """
     from twin.validation import validate_run
 
@@ -326,13 +352,16 @@ def forward_check(prob: _Problem, x_start: np.ndarray, x_fit: np.ndarray, backwa
         figures = {q: {"backward": [table[0][q], table[1].get(q)], "forward": [table[2].get(q), table[3].get(q)]}
                    for q in table[0]}
         net = fwd[1]["energy"].get("battery_net_wh", {}).get("diff_pct")
+        net0 = fwd[0]["energy"].get("battery_net_wh", {}).get("diff_pct")
+        worse = None if net is None or net0 is None else bool(abs(net) > abs(net0) + WORSE_SLACK_PCT)
         rows.append({"run": run.name, "figures": figures, "forward_net_diff_pct": net,
-                     "confirmed": None if net is None else bool(abs(net) <= tolerance_pct),
+                     "forward_start_net_diff_pct": net0, "forward_worse": worse,
+                     "confirmed": None if net is None else bool(abs(net) <= tolerance_pct and not worse),
                      "forward_gears": fwd[1]["gears"], "forward_warnings": fwd[1]["model_warnings"]})
     judged = [r["confirmed"] for r in rows if r["confirmed"] is not None]
     return {"model": "forward", "scene": str(scene), "tolerance_pct": float(tolerance_pct),
             "criterion": f"forward model with the fitted set: net battery energy within +/-{tolerance_pct:g} % "
-                         "of the test on every run",
+                         "of the test on every run, and no further from it than with the start set",
             "runs": rows, "confirmed": all(judged) if judged else None}
 
 
@@ -348,6 +377,8 @@ def before_after_figure(name: str, before: dict[str, Any], after: dict[str, Any]
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from twin.validation import SAMPLE_LABELS
+
     s0, s1 = before["series"], after["series"]
     t = s0["time_s"]
     q = next((k for k in RESIDUAL_SCALES if s0["test"].get(k) is not None), None)
@@ -356,11 +387,11 @@ def before_after_figure(name: str, before: dict[str, Any], after: dict[str, Any]
         axes[0].text(0.5, 0.5, "no battery power, current or wheel force in this run", ha="center",
                      transform=axes[0].transAxes)
     else:
-        unit = {"battery_power_w": ("kW", 1e-3), "battery_current_a": ("A", 1.0), "wheel_force_n": ("N", 1.0)}[q]
+        words, *unit = SAMPLE_LABELS[q]
         axes[0].plot(t, s0["test"][q] * unit[1], lw=0.8, color="0.3", label="test")
         axes[0].plot(t, s0["model"][q] * unit[1], lw=0.7, color="tab:orange", alpha=0.8, label="model, start")
         axes[0].plot(t, s1["model"][q] * unit[1], lw=0.7, color="tab:red", label="model, fitted")
-        axes[0].set_ylabel(f"{q} [{unit[0]}]")
+        axes[0].set_ylabel(f"{words} [{unit[0]}]")
         for s, color, label in ((s0, "tab:orange", "start"), (s1, "tab:red", "fitted")):
             r = (s["model"][q] - s["test"][q]) * unit[1]
             rms = float(np.sqrt(np.nanmean(r * r)))

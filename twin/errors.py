@@ -10,3 +10,8 @@ class TwinInputError(ValueError):
 
 class SimulationError(RuntimeError):
     """The physics engine reported a problem (instability, bad acceleration) during a run."""
+
+
+class ResultRefused(SimulationError):
+    """A computation ran to its end but its result fails its own check (a dyno setting that did not
+    converge, a calibration the forward model contradicts): nothing is written, exit status 3."""

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from twin.config import VehicleParams
+from twin.metrics import GTR15_IWR_HIGH_PCT, GTR15_IWR_LOW_PCT, GTR15_RMSSE_LIMITS_KMH
 from twin.units import MPS_TO_KPH
 
 
@@ -119,14 +120,25 @@ def run_warnings(s: dict[str, Any]) -> list[str]:
     tr = s["trace"]
     if tr["infeasible_s"] > 0:
         first = tr["first_infeasible_s"]
-        text = (f"the van cannot follow the {s['cycle']} trace for {tr['infeasible_s']:.1f} s: at full power it is "
-                f"more than {FOLLOW_TOL_KMH:g} km/h slower"
-                + (f" (first at t = {first:.0f} s)" if first is not None else "")
-                + f", up to {tr['max_behind_kmh']:.1f} km/h, and drives {tr['distance_deficit_m']:.0f} m less")
-        if model == "backward":
+        at = f" (first at t = {first:.0f} s)" if first is not None else ""
+        if model == "backward" and own["trace"]["off_trace_s"] == 0:
+            # told to drive the trace as given (no catch-up): it stays on the trace, short of what it asks
             b = own["trace"]
-            text += (f"; the trace asks up to {b['max_shortfall_kw']:.1f} kW more than the van has "
-                     f"({b['overspeed_s']:.0f} s above the motor speed limit); energies are those of the trace it drives")
+            text = (f"the van is short of what the {s['cycle']} trace asks for {tr['infeasible_s']:.1f} s{at}: up to "
+                    f"{b['max_shortfall_kw']:.1f} kW more than it has"
+                    + (f", {b['overspeed_s']:.0f} s above the motor speed limit" if b["overspeed_s"] > 0 else "")
+                    + "; driven as given (no catch-up), the motor is capped there, so those seconds' energies are "
+                      "those of a van that keeps to the trace without the power for it")
+        else:
+            text = (f"the van cannot follow the {s['cycle']} trace for {tr['infeasible_s']:.1f} s{at}: at full power "
+                    f"it is up to {tr['max_behind_kmh']:.1f} km/h slower than the trace (counted where more than "
+                    f"{FOLLOW_TOL_KMH:g} km/h) and drives {tr['distance_deficit_m']:.0f} m less; the trace asks more "
+                    f"than the van's power gives, which no driver can make up")
+            if model == "backward":
+                b = own["trace"]
+                text += (f"; it asks up to {b['max_shortfall_kw']:.1f} kW more than the van has"
+                         + (f" ({b['overspeed_s']:.0f} s above the motor speed limit)" if b["overspeed_s"] > 0 else "")
+                         + "; energies are those of the trace it drives")
         w.append(text)
     if model == "backward" and own["trace"].get("battery_limit_s", 0) > 0:
         w.append(f"the battery is at a current, voltage or power limit for {own['trace']['battery_limit_s']:.0f} s "
@@ -134,12 +146,30 @@ def run_warnings(s: dict[str, Any]) -> list[str]:
     if model == "forward":
         ft = own["trace"]
         if not ft["valid"]:
-            w.append(f"trace outside the GTR 15 tolerance: {ft['n_events']} excursions, longest "
-                     f"{ft['longest_event_s']:.1f} s")
+            n = ft["n_events"]
+            text = (f"trace outside the GTR 15 tolerance (±2 km/h, ±1 s): {n} excursion{'s' if n != 1 else ''}, "
+                    f"longest {ft['longest_event_s']:.1f} s")
+            behind = ft.get("behind_events", [])
+            in_cannot = sum(e.get("cannot_follow_s", 0.0) for e in behind)
+            outside = ft["time_outside_tolerance_s"]
+            if tr["infeasible_s"] > 0 and outside > 0 and in_cannot >= outside - 0.1:
+                text += ("; all of it below the band where the van cannot follow at full power (above), "
+                         "so it is the van's power, not the driver")
+            elif in_cannot > 0:
+                text += (f"; {in_cannot:.1f} s of the {outside:.1f} s outside are where the van cannot follow "
+                         f"at full power (above)")
+            w.append(text)
         dq = own["drive_quality"]
         if not dq["pass"]:
-            w.append(f"drive quality fails GTR 15: IWR {dq['IWR_pct']:.2f} % (limits -2..+4), RMSSE "
-                     f"{dq['RMSSE_kmh']:.2f} km/h")
+            text = (f"drive quality fails GTR 15: IWR {dq['IWR_pct']:.2f} % (limits {GTR15_IWR_LOW_PCT:g}.."
+                    f"{GTR15_IWR_HIGH_PCT:+g}), RMSSE {dq['RMSSE_kmh']:.2f} km/h (limit {max(GTR15_RMSSE_LIMITS_KMH):g})")
+            own_dq = dq.get("where_it_can_follow")
+            if tr["infeasible_s"] > 0 and own_dq is not None:
+                verdict = ("passes: the failure is the van's power, not the driver" if own_dq["pass"]
+                           else "still fails, so not only the van's power is at fault")
+                text += (f"; with the {tr['infeasible_s']:.0f} s it cannot follow taken as driven it has IWR "
+                         f"{own_dq['IWR_pct']:.2f} % and RMSSE {own_dq['RMSSE_kmh']:.2f} km/h and {verdict}")
+            w.append(text)
     limit = AUDIT_LIMIT_PCT.get(model, 0.1)
     if abs(s["audit_residual_pct"]) > limit:
         w.append(f"energy audit residual {s['audit_residual_pct']:.4f} % exceeds {limit:g} %")

@@ -33,6 +33,9 @@ from twin.units import J_TO_WH, KPH_TO_MPS, MPS_TO_KPH
 
 WHEEL_FORCE_MIN_SPEED_MPS = 1.0
 SAMPLE_QUANTITIES = ("battery_power_w", "battery_current_a", "wheel_force_n")
+SAMPLE_LABELS = {"battery_power_w": ("battery power", "kW", 1e-3), "battery_current_a": ("battery current", "A", 1.0),
+                 "wheel_force_n": ("wheel force", "N", 1.0)}
+"""How the plots name each compared quantity: words, the unit shown and the factor from the column's unit."""
 
 
 def moving_average(t: np.ndarray, x: np.ndarray, window_s: float) -> np.ndarray:
@@ -157,9 +160,16 @@ def _energies_wh(p: np.ndarray, w: np.ndarray, prefix: str) -> dict[str, float]:
     return {"wheel_positive_wh": float(pe[pe > 0].sum()), "wheel_negative_wh": float(pe[pe < 0].sum())}
 
 
-def _diff(test: float, model: float) -> dict[str, float | None]:
+SIZE_COMPARED = ("battery_regen_wh", "wheel_negative_wh")
+"""Energies that are negative by the sign convention (regeneration, braking at the wheels): their `diff_pct`
+compares sizes, so that + is more regeneration (braking) than the test and - less; `diff` stays model - test."""
+
+
+def _diff(test: float, model: float, by_size: bool = False) -> dict[str, float | None]:
     d = model - test
-    return {"test": test, "model": model, "diff": d, "diff_pct": 100.0 * d / abs(test) if abs(test) > 1e-9 else None}
+    rel = abs(model) - abs(test) if by_size else d
+    return {"test": test, "model": model, "diff": d,
+            "diff_pct": 100.0 * rel / abs(test) if abs(test) > 1e-9 else None}
 
 
 def result_index(run: MeasuredRun, result: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -212,7 +222,7 @@ def compare(run: MeasuredRun, result: Any) -> dict[str, Any]:
             valid = mask & np.isfinite(test[key]) & np.isfinite(model[key])
             te = _energies_wh(np.where(valid, test[key], np.nan), w, prefix)
             me = _energies_wh(np.where(valid, model[key], np.nan), w, prefix)
-            out.update({k: _diff(te[k], me[k]) for k in te})
+            out.update({k: _diff(te[k], me[k], by_size=k in SIZE_COMPARED) for k in te})
         return out
 
     everywhere = np.ones(t.shape, dtype=bool)
@@ -297,6 +307,8 @@ def table_text(figs: list[dict[str, Any]]) -> str:
         for ch, d in f["dropouts"].items():
             lines.append(f"  dropouts in {ch}: {d['seconds']:.2f} s ({d['samples']} samples, {d['stretches']} "
                          f"stretches), left out of the comparison")
+        lines.append("  model vs test: + the model has more of it than the test, - less (regeneration and braking "
+                     "by their size)")
         lines.append(f"  {'part':<14} {'quantity':<27} {'test':>10} {'model':>10} {'model vs test':>14}")
         blocks = [("whole run", f["energy"])] + [(p["phase"], p["energy"]) for p in f["phases"]]
         for part, en in blocks:
@@ -353,9 +365,10 @@ def residual_figure(f: dict[str, Any]):  # noqa: ANN201 - matplotlib Figure
     qs = [q for q in SAMPLE_QUANTITIES if s["test"].get(q) is not None]
     fig, axes = plt.subplots(max(1, len(qs)), 1, figsize=(10, 1.9 * max(1, len(qs)) + 0.8), sharex=True, squeeze=False)
     for ax, q in zip(axes[:, 0], qs):
-        ax.plot(t, s["model"][q] - s["test"][q], lw=0.6, color="tab:blue")
+        words, unit, factor = SAMPLE_LABELS[q]
+        ax.plot(t, (s["model"][q] - s["test"][q]) * factor, lw=0.6, color="tab:blue")
         ax.axhline(0.0, color="0.5", lw=0.6)
-        ax.set_ylabel(f"{q}\nmodel - test", fontsize=8)
+        ax.set_ylabel(f"{words} [{unit}]\nmodel - test", fontsize=8)
         ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("time [s]")
     axes[0, 0].set_title(f"{f['run']}: residuals")

@@ -179,14 +179,15 @@ def test_check_forward_revalidates_start_and_fit(forward_hidden_run, capsys, tmp
     assert "forward check: confirmed" in out.read_text()
 
 
-def test_check_forward_says_when_it_does_not_confirm(forward_hidden_run, capsys, tmp_path):
-    """A fit held far from the truth by its bounds: the forward model misses the energy, and says so."""
+def test_check_forward_refuses_a_fit_it_contradicts(forward_hidden_run, capsys, tmp_path):
+    """A fit held far from the truth by its bounds: the forward model misses the energy, says so, and the
+    result is refused (exit 3, as a dyno setting that does not converge): nothing is written."""
     out = tmp_path / "fitted.yaml"
     code = main(["calibrate", forward_hidden_run, "--fit", "vehicle.mass_kg", "--bounds", "vehicle.mass_kg=1900:2000",
                  "--check", "forward", "--scene", SCENE, "--out", str(out)])
     text, err = capsys.readouterr()
-    assert code == 0, err
-    assert "the forward model does NOT confirm the fit" in text
-    header = [line for line in out.read_text().splitlines() if line.startswith("#")]
-    assert any("forward check: NOT confirmed" in line for line in header)
-    assert any("warning: the forward model does not confirm the fit" in line for line in header)
+    assert code == 3, err
+    assert "the forward model contradicts the fit on fwd_run" in text
+    assert "confirms" not in text
+    assert err.startswith("twin: result refused: ") and err.count("\n") == 1 and "nothing written" in err
+    assert not out.exists()

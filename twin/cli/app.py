@@ -6,8 +6,8 @@
     0   success
     1   the system refused a write or read (disk full, permission, I/O error)
     2   bad input (a file, a value, an option, an existing output without --force)
-    3   the simulation failed (MuJoCo instability, an energy audit far off its limit, a dyno setting
-        that did not converge)
+    3   the simulation failed (MuJoCo instability, an energy audit far off its limit) or its result is
+        refused (a dyno setting that did not converge, a calibration that `--check forward` contradicts)
     4   the run ended early: the pack reached its cut-off before the end of the cycle
     130 interrupted (Ctrl-C, SIGINT)
     141 standard output was closed (`twin cycles | head -1`)
@@ -30,7 +30,7 @@ from twin.cli import calibrate, coastdown, dyno_setting, validate
 from twin.cli.common import (  # the exit statuses live with the helpers every command imports
     EXIT_ENDED_EARLY, EXIT_INPUT, EXIT_OK, EXIT_PIPE, EXIT_SIGINT, EXIT_SIGTERM, EXIT_SIMULATION, EXIT_SYSTEM,
     TwinParser)
-from twin.errors import SimulationError, TwinInputError
+from twin.errors import ResultRefused, SimulationError, TwinInputError
 
 __all__ = ["EXIT_ENDED_EARLY", "EXIT_INPUT", "EXIT_OK", "EXIT_PIPE", "EXIT_SIGINT", "EXIT_SIGTERM",
            "EXIT_SIMULATION", "EXIT_SYSTEM", "build_parser", "main"]
@@ -91,7 +91,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"twin: error: {exc}", file=sys.stderr)
         return EXIT_INPUT
     except SimulationError as exc:
-        print(f"twin: simulation failed: {exc}", file=sys.stderr)
+        what = "result refused" if isinstance(exc, ResultRefused) else "simulation failed"
+        print(f"twin: {what}: {exc}", file=sys.stderr)
         return EXIT_SIMULATION
     except Terminated:
         print("twin: terminated", file=sys.stderr)

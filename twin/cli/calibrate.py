@@ -150,11 +150,17 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
                 print(f"  {row['run']:<16} {q:<28} {_num(b)}{_unit(q)} {_num(a)}{_unit(q)}")
         if targets is not None:
             print(_targets_text(fit["targets"], with_before=True))
+    fit["validation_verdicts"] = calibration.validation_verdicts(table)
+    for v in fit["validation_verdicts"]:
+        if v["worse"]:
+            fit["warnings"].append(calibration.verdict_text(v))
+        elif not args.json:
+            print(calibration.verdict_text(v))
     if args.check == "forward":
         check = calibration.forward_check(prob, x0, x1, before, after, args.scene)
         fit["forward_check"] = check
         if check["confirmed"] is False:
-            fit["warnings"].append("the forward model does not confirm the fit (" + check["criterion"] + ")")
+            fit["warnings"].append("the forward model contradicts the fit (" + check["criterion"] + ")")
         if not args.json:
             print(forward_check_text(check))
     sources = [r.source for r in runs] + ([f"targets {args.targets}"] if targets is not None else [])
@@ -165,6 +171,11 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     else:
         for w in fit["warnings"]:
             print(f"warning: {w}")
+    if fit.get("forward_check", {}).get("confirmed") is False:  # a result refused, as a dyno setting that fails
+        from twin.errors import ResultRefused
+
+        raise ResultRefused("calibrate --check forward: the forward model contradicts the fit (see the table); "
+                              "nothing written (without --check forward the fit is written with its warnings)")
     write_file_output(args, target, text, "fitted parameter file")
     if plots is not None:
         _write_plots(plots, fit, runs, before, after, targets)
@@ -224,9 +235,17 @@ def forward_check_text(check: dict[str, Any]) -> str:
         lines.append("forward check: no run logs the battery power, the fit cannot be judged")
     else:
         worst, name = max(nets)
-        verdict = "confirms" if check["confirmed"] else "does NOT confirm"
-        lines.append(f"the forward model {verdict} the fit: net battery energy off by at most {worst:.2f} % "
-                     f"({name}); tolerance +/-{check['tolerance_pct']:g} %")
+        if check["confirmed"]:
+            lines.append(f"the forward model confirms the fit: net battery energy off by at most {worst:.2f} % "
+                         f"({name}), within +/-{check['tolerance_pct']:g} %, and no further off than with the start set")
+        else:
+            for r in check["runs"]:
+                if r["confirmed"] is False:
+                    why = (f"outside +/-{check['tolerance_pct']:g} %" if abs(r["forward_net_diff_pct"])
+                           > check["tolerance_pct"] else "further off than with the start set")
+                    lines.append(f"the forward model contradicts the fit on {r['run']}: net battery energy off by "
+                                 f"{r['forward_start_net_diff_pct']:+.2f} % with the start set, "
+                                 f"{r['forward_net_diff_pct']:+.2f} % fitted ({why})")
     return "\n".join(lines)
 
 
@@ -281,7 +300,9 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--check", choices=["forward"], default=None,
                    help="after the fit, validate the start and the fitted set with the forward (MuJoCo) model on "
                         "every run, as `twin validate --model forward` does, and say whether it confirms the fit "
-                        f"(net battery energy within +/-{FORWARD_CHECK_TOLERANCE_PCT:g} %% of the test on every run)")
+                        f"(net battery energy within +/-{FORWARD_CHECK_TOLERANCE_PCT:g} %% of the test on every run "
+                        "and no further off than with the start set); where it contradicts the fit, nothing is "
+                        "written and the exit status is 3")
     p.add_argument("--scene", default="scenes/dyno.xml",
                    help="scene of the forward model for --check forward (default scenes/dyno.xml)")
     p.add_argument("--out", metavar="FILE", help="write the complete fitted parameter file here")

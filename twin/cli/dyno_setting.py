@@ -7,7 +7,7 @@ import argparse
 from typing import Any
 
 from twin.cli.common import add_vehicle_options, finite_number, int_at_least, write_file_output
-from twin.errors import SimulationError, TwinInputError
+from twin.errors import ResultRefused, TwinInputError
 
 
 def _triple(d: dict[str, float]) -> str:
@@ -78,7 +78,7 @@ def cmd_dyno_setting(args: argparse.Namespace) -> int:
               f"m_eq {result['coast']['m_eq_kg']:.1f} kg")
         print(iteration_table(result))
     if not result["converged"]:
-        raise SimulationError(
+        raise ResultRefused(
             f"dyno setting did not converge in {result['n_corrections']} correction(s): worst |F_s - F_t| "
             f"{abs(last['worst_error_n']):.2f} N at {last['worst_speed_kmh']:g} km/h, tolerance {args.tolerance:g} N "
             "(raise --max-iterations, or check the losses; nothing written)")

@@ -469,6 +469,14 @@ def _summary(p: VehicleParams, c: Any, cycle: Cycle, strategy: gearlib.GearStrat
     s["infeasible"] = cannot  # the time series' "cannot follow" column, named as the backward model's (plots shade it)
     j = j2951_metrics(t, vr, v, c.road.f0_n, c.road.f1_n_per_mps, c.road.f2_n_per_mps2, p.vehicle.mass_kg)
     dq = gtr15_drive_quality(j)
+    # the same verdict with the steps it cannot follow taken as driven (the trace the van's power allows):
+    # tells a failure of the van's power from one of the driver
+    if cannot.any():
+        j_own = j2951_metrics(t, np.where(cannot, v, vr), v, c.road.f0_n, c.road.f1_n_per_mps, c.road.f2_n_per_mps2,
+                              p.vehicle.mass_kg)
+        dq_own = gtr15_drive_quality(j_own)
+    else:
+        j_own, dq_own = j, dq
     w_pos = np.maximum(s["wheel_power_w"], 0.0)
     w_neg = np.minimum(s["wheel_power_w"], 0.0)
     losses = {"driveline": sums["drv"] * wh, "motor": sums["mot"] * wh, "battery": sums["bat"] * wh,
@@ -516,10 +524,17 @@ def _summary(p: VehicleParams, c: Any, cycle: Cycle, strategy: gearlib.GearStrat
             "longest_event_s": tol["longest_event_s"],
             "valid": tol["valid"],
             "behind_events": [{"start_s": e["start_s"], "end_s": e["end_s"],
-                               "max_below_band_kmh": e["max_deviation_kmh"]} for e in behind[:50]],
+                               "max_below_band_kmh": e["max_deviation_kmh"],
+                               # the part of the excursion where the van cannot follow (full pedal, behind)
+                               "cannot_follow_s": min(float(np.sum(dt_c * (cannot & (t > e["start_s"] - dt_c)
+                                                                           & (t < e["end_s"])))),
+                                                      e["end_s"] - e["start_s"])}
+                              for e in behind[:50]],
         },
         "drive_quality": {**{k: j[k] for k in ("ER_pct", "DR_pct", "EER_pct", "ASCR_pct", "IWR_pct", "RMSSE_kmh")},
-                          "iwr_pass": dq["iwr_pass"], "rmsse_pass": dq["rmsse_pass"], "pass": dq["pass"]},
+                          "iwr_pass": dq["iwr_pass"], "rmsse_pass": dq["rmsse_pass"], "pass": dq["pass"],
+                          "where_it_can_follow": {"IWR_pct": j_own["IWR_pct"], "RMSSE_kmh": j_own["RMSSE_kmh"],
+                                                  "pass": dq_own["pass"]}},
     }
     return make_summary(common, own)
 

@@ -378,18 +378,20 @@ def format_text(result: dict[str, Any]) -> str:
              f"{ps['net_climb_m']['mean']:.0f} m mean "
              f"({ps['net_climb_m']['min']:.0f}..{ps['net_climb_m']['max']:.0f}), "
              f"mean grade {ps['mean_grade_pct']:.2f} %",
-             "net battery energy per run: mean, std, min, max [Wh]; consumption [Wh/km]; the flat road [Wh]",
+             ("net battery energy per run: mean, std, min, max [Wh]; consumption [Wh/km]; the flat road [Wh]; runs "
+              "in which the van cannot follow the trace, and runs in which it cannot follow for more seconds than "
+              "on the flat road"),
              f"{'final ratio':>11} {'mean [Wh]':>9} {'std [Wh]':>8} {'min [Wh]':>8} {'max [Wh]':>8} {'[Wh/km]':>7} "
-             f"{'flat [Wh]':>9} {'runs behind trace':>17} {'worse than flat':>15}"]
+             f"{'flat [Wh]':>9} {'cannot follow':>17} {'longer than flat':>16}"]
     for r in result["per_ratio"]:
         e, c = r["energy_battery_net_wh"], r["consumption_wh_per_km"]
         fl = result["flat"][f"{r['fr']:g}"]
         lines.append(f"{r['fr']:11.3f} {e['mean']:9.1f} {e['std']:8.1f} {e['min']:8.1f} {e['max']:8.1f} "
                      f"{c['mean']:7.1f} {fl['energy_battery_net_wh']:9.1f} {r['runs_infeasible']:>11d}/{e['n']:<5d} "
-                     f"{r['runs_more_infeasible_than_flat']:>15d}")
+                     f"{r['runs_more_infeasible_than_flat']:>16d}")
     for s in result["savings"]:
         w, p = s["saving_wh"], s["saving_pct"]
-        lines.append(f"saving {s['fr']:g} vs {s['vs_fr']:g}: {w['mean']:.1f} Wh mean ({p['mean']:.2f} %), std "
+        lines.append(f"saving {s['fr']:g} vs {s['vs_fr']:g} (> 0: {s['fr']:g} uses less): {w['mean']:.1f} Wh mean ({p['mean']:.2f} %), std "
                      f"{w['std']:.1f} Wh, {w['min']:.1f}..{w['max']:.1f} Wh; "
                      f"{s['pairs_saving']}/{s['pairs']} pairs save; "
                      f"{s['pairs_both_follow']} pairs where both follow the trace")
