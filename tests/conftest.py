@@ -51,3 +51,16 @@ def pack(van_params):
 def limits(van_params):
     """The shipped pack's limits (its parameter section)."""
     return van_params.battery
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):  # noqa: ANN001, ANN201, ARG001
+    """How many documented examples ran (tests/integration/test_examples.py), when that module ran."""
+    import sys
+
+    mod = next((m for name, m in sys.modules.items() if name.endswith("test_examples") and hasattr(m, "summary_lines")),
+               None)
+    lines = mod.summary_lines() if mod is not None else []
+    if lines:
+        terminalreporter.write_sep("-", "documented examples (README, docs/*.md, --help)")
+        for line in lines:
+            terminalreporter.write_line(line)

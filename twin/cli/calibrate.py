@@ -8,7 +8,7 @@ import os
 import shlex
 from typing import Any
 
-from twin.cli.common import add_vehicle_options, finite_number
+from twin.cli.common import add_vehicle_options, examples, finite_number
 
 
 def fitted_params_text(base: Any, fit: dict[str, Any], sources: list[str], out_dir: str | None = None,
@@ -280,9 +280,11 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         description="Fit dotted parameter keys to one or more measured runs jointly, on the per-sample residuals "
                     "of battery power, current and wheel force, and/or to scalar targets (--targets: cycle "
                     "energies, savings, SOC, efficiency at constant speed, top speeds, each with its sigma).",
-        epilog="examples: twin calibrate run1.csv run2.csv --fit road_load.f0_n,battery.internal_resistance_ohm "
-               "--out fitted.yaml; twin calibrate --targets models/van/study_targets.yaml (evaluate only); "
-               "twin calibrate --targets t.yaml --fit road_load.f0_n,road_load.f2_n_per_mps2 --out fit.yaml")
+        epilog=examples("twin calibrate models/van/examples/measured_nedc.csv \\\n"
+                        "--fit road_load.f0_n,battery.internal_resistance_ohm --out fit.yaml",
+                        "twin calibrate --targets models/van/study_targets.yaml       # evaluate only",
+                        "twin calibrate --targets models/van/study_targets.yaml \\\n"
+                        "--fit road_load.f0_n,road_load.f2_n_per_mps2 --out fit_targets.yaml"))
     p.add_argument("measured", nargs="*", metavar="MEASURED",
                    help="measured-run CSV (sidecar: same stem, .yaml); optional with --targets")
     p.add_argument("--targets", metavar="FILE.yaml",

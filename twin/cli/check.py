@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from twin.cli.common import add_vehicle_options, load_params_for
+from twin.cli.common import add_vehicle_options, examples, load_params_for
 
 
 def cmd_check(args: argparse.Namespace) -> int:
@@ -43,7 +43,7 @@ def cmd_check(args: argparse.Namespace) -> int:
 def register(subparsers: Any) -> argparse.ArgumentParser:
     """Add the `check` command."""
     p = subparsers.add_parser("check", help="derived figures and data conflicts of the parameter set",
-                              epilog="example: twin check --fr 3.54")
+                              epilog=examples("twin check --fr 3.54"))
     p.add_argument("--json", action="store_true", help="print one JSON object")
     add_vehicle_options(p)
     p.set_defaults(func=cmd_check)

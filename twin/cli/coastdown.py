@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from twin.cli.common import add_vehicle_options, finite_number, write_file_output
+from twin.cli.common import add_vehicle_options, examples, finite_number, write_file_output
 from twin.errors import TwinInputError
 
 
@@ -62,7 +62,7 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         "coastdown", help="fit road-load F0, F1, F2 to coast-down runs (GTR 15 Annex 4, SAE J2263)",
         description="Fit F = f0 + f1 v + f2 v^2 to coast-down runs (speed vs time in neutral) by the speed bands "
                     "of GTR 15 Annex 4, with the van's rotating inertia in neutral.",
-        epilog="example: twin coastdown models/van/examples/coastdown_dyno.csv --out road_load.yaml")
+        epilog=examples("twin coastdown models/van/examples/coastdown_dyno.csv --out road_load.yaml"))
     p.add_argument("measured", nargs="+", metavar="MEASURED", help="coast-down run CSV (time_s, speed_*)")
     p.add_argument("--band", type=finite_number("--band"), default=5.0, metavar="KMH",
                    help="half width dv of the speed bands v_j +/- dv (default 5 km/h)")

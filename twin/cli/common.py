@@ -18,8 +18,33 @@ EXIT_OK, EXIT_SYSTEM, EXIT_INPUT, EXIT_SIMULATION, EXIT_ENDED_EARLY = 0, 1, 2, 3
 EXIT_SIGINT, EXIT_PIPE, EXIT_SIGTERM = 130, 141, 143
 
 
+HELP_WIDTH = 100
+"""The widest line a command's --help examples may have (so that they copy and paste unwrapped)."""
+
+
+def examples(*commands: str, note: str | None = None) -> str:
+    """A command's --help epilog: its examples one per line as typed (a long one continued with a backslash
+    and a newline), under "example:" or "examples:" (`note` in brackets before the colon). The formatter prints
+    them as they are; tests/integration/test_examples.py runs each one and checks the width."""
+    head = ("example" if len(commands) == 1 else "examples") + (f" ({note})" if note else "") + ":"
+    return head + "\n" + "\n".join("  " + c.replace("\\\n", "\\\n      ") for c in commands)
+
+
+class ExamplesFormatter(argparse.HelpFormatter):
+    """argparse's formatter, except that an epilog made by `examples` is printed as written."""
+
+    def _fill_text(self, text: str, width: int, indent: str) -> str:
+        if text.startswith(("example:", "examples:", "example (", "examples (")):
+            return "".join(indent + line for line in text.splitlines(keepends=True))
+        return super()._fill_text(text, width, indent)
+
+
 class TwinParser(argparse.ArgumentParser):
     """argparse with one-line errors: a bad option raises TwinInputError (printed by `main`, exit 2)."""
+
+    def __init__(self, *args, **kwargs) -> None:  # noqa: ANN002, ANN003
+        kwargs.setdefault("formatter_class", ExamplesFormatter)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> None:  # noqa: D102
         raise TwinInputError(f"{self.prog}: {message}")

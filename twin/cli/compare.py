@@ -6,7 +6,7 @@ import argparse
 from typing import Any
 
 from twin import wltc
-from twin.cli.common import add_vehicle_options, check_outputs, check_scene, emit, load_params_for
+from twin.cli.common import add_vehicle_options, examples, check_outputs, check_scene, emit, load_params_for
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -30,7 +30,7 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
                               description="Run both models on one cycle; split the battery-energy difference into "
                                           "driver deviation, integration step, shift transients, brake blending and "
                                           "rotating inertia (rows add up to the total).",
-                              epilog="example: twin compare --cycle wltc3b --fr 3.54 --out runs/cmp")
+                              epilog=examples("twin compare --cycle wltc3b --fr 4.3 --out runs/cmp"))
     p.add_argument("--cycle", required=True, help=wltc.CYCLE_HELP)
     wltc.add_cycle_options(p)
     p.add_argument("--scene", default="dyno", help="MJCF scene: a shipped one by name (dyno, road) or a "

@@ -32,12 +32,11 @@ def cmd_cycles(args: argparse.Namespace) -> int:
 def register(subparsers: Any) -> argparse.ArgumentParser:
     """Add the `cycles` command."""
     from twin import wltc
-    from twin.cli.common import add_vehicle_options
+    from twin.cli.common import add_vehicle_options, examples
 
     p = subparsers.add_parser("cycles", help="list the built-in driving cycles; the WLTC GTR 15 assigns the van",
-                              epilog="examples: twin cycles --vehicle\n          twin cycles --show wltc --csv > wltc.csv\n"
-                                     "          twin cycles --show wltc3b --downscale auto --cap 100",
-                              formatter_class=argparse.RawDescriptionHelpFormatter)
+                              epilog=examples("twin cycles --vehicle", "twin cycles --show wltc --csv > wltc.csv",
+                                              "twin cycles --show wltc3b --downscale auto --cap 90"))
     p.add_argument("--json", action="store_true", help="print one JSON object")
     wltc.add_cycles_command_options(p)
     add_vehicle_options(p)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from twin.cli.common import add_vehicle_options, finite_number, int_at_least, write_file_output
+from twin.cli.common import add_vehicle_options, examples, finite_number, int_at_least, write_file_output
 from twin.errors import ResultRefused, TwinInputError
 
 
@@ -105,9 +105,10 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
                     "the tolerance of the target at every reference speed. The losses come from a measured "
                     "coast-down on the dyno (--measured, --measured-set) or, without one, from the scene itself "
                     "(a first coast at GTR 15's start setting 0.5 f0, 0.2 f1, f2).",
-        epilog="examples: twin dyno-setting --target 180,1.5,0.5 --out dyno_set.yaml | twin dyno-setting --target "
-               "road_load.yaml --measured models/van/examples/coastdown_dyno.csv --measured-set "
-               "models/van/params.yaml")
+        epilog=examples("twin dyno-setting --target 180,1.5,0.5 --out dyno_set.yaml",
+                        "twin dyno-setting --target road_load.yaml --measured models/van/examples/coastdown_dyno.csv "
+                        "\\\n--measured-set models/van/params.yaml --out dyno_set_measured.yaml",
+                        note="road_load.yaml: from twin coastdown ... --out road_load.yaml"))
     p.add_argument("--target", required=True, metavar="F0,F1,F2|YAML",
                    help="target road load: three numbers in N, N/(m/s), N/(m/s)^2 (the parameter file's units, v in "
                         "m/s; --units kmh for N, N/(km/h), N/(km/h)^2), or a YAML file: a road_load block (e.g. "

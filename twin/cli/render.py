@@ -10,6 +10,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from twin.cli.common import examples
 from twin.cli.video import add_video_args, render_record, video_settings
 from twin.errors import TwinInputError
 
@@ -51,10 +52,10 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         "render", help="render a saved forward run (twin run ... --out DIR) as an MP4 video",
         description="Render a forward run saved with `twin run ... --out RUN_DIR` (trajectory.npz, params.yaml, "
                     "summary.json) to an H.264 MP4 without simulating again.",
-        epilog="examples: twin render runs/nedc --video nedc.mp4\n"
-               "          twin render runs/nedc --video eudc.mp4 --start 780 --camera wheel_closeup --speedup 4\n"
-               "          twin render runs/nedc --video quick.mp4 --size 640x360 --quality draft",
-        formatter_class=argparse.RawDescriptionHelpFormatter)
+        epilog=examples("twin render runs/nedc --video nedc.mp4",
+                        "twin render runs/nedc --video eudc.mp4 --start 780 --camera wheel_closeup --speedup 4",
+                        "twin render runs/nedc --video quick.mp4 --size 640x360 --quality draft",
+                        note="of a run saved by: twin run dyno --cycle nedc --out runs/nedc"))
     p.add_argument("run_dir", metavar="RUN_DIR", help="results folder of a forward run")
     p.add_argument("--scene", metavar="MJCF", help="scene to render in (default: the one recorded in summary.json)")
     add_video_args(p, video_help="the MP4 to write (default RUN_DIR/video.mp4)")

@@ -63,13 +63,14 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def register(subparsers: Any) -> argparse.ArgumentParser:
     """Add the `run` command."""
+    from twin.cli.common import examples
+
     p = subparsers.add_parser(
         "run", help="simulate a driving cycle and report energy, SOC, losses",
         description="Simulate the van on a driving cycle.",
-        epilog="examples: twin run dyno --cycle nedc --fr 4.3\n"
-               "          twin run --model backward --cycle nedc\n"
-               "          twin run dyno --cycle wltc3b --fr 3.54 --model both --out runs/w3",
-        formatter_class=argparse.RawDescriptionHelpFormatter)
+        epilog=examples("twin run dyno --cycle nedc --fr 4.3",
+                        "twin run --model backward --cycle nedc",
+                        "twin run dyno --cycle wltc3b --fr 3.54 --model both --out runs/w3"))
     p.add_argument("scene", nargs="?", default=None,
                    help="MJCF scene: a shipped one by name (dyno, road) or a path; default dyno (the backward "
                         "model needs none)")

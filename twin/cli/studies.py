@@ -12,7 +12,7 @@ import argparse
 from collections.abc import Sequence
 from typing import Any
 
-from twin.cli.common import add_vehicle_options, check_outputs, emit, finite_number, int_at_least, load_params_for
+from twin.cli.common import add_vehicle_options, examples, check_outputs, emit, finite_number, int_at_least, load_params_for
 from twin import wltc
 from twin.errors import TwinInputError
 from twin.limits import MAX_PROFILES, MAX_REPETITIONS, MAX_SPEED_KMH, MAX_SPEEDS
@@ -246,7 +246,7 @@ def register(subparsers: Any) -> None:
 
     def add(name: str, help_text: str, epilog: str) -> argparse.ArgumentParser:
         p = subparsers.add_parser(name, help=help_text, description=help_text[0].upper() + help_text[1:] + ".",
-                                  epilog=f"example: {epilog}", conflict_handler="resolve")
+                                  epilog=examples(epilog), conflict_handler="resolve")
         add_vehicle_options(p)
         return p
 

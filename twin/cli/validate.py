@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from twin.cli.common import add_vehicle_options, finite_number
+from twin.cli.common import add_vehicle_options, examples, finite_number
 from twin.errors import TwinInputError
 
 
@@ -92,7 +92,8 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         "validate", help="run the twin on measured runs and compare model vs test",
         description="Drive the twin along each measured run's driven speed and compare battery and wheel "
                     "energies, SOC and per-sample battery power, current and wheel force.",
-        epilog="example: twin validate models/van/examples/measured_nedc.csv --model backward --out runs/val")
+        epilog=examples("twin validate models/van/examples/measured_nedc.csv",
+                        "twin validate models/van/examples/measured_nedc.csv --model forward --out runs/val"))
     p.add_argument("measured", nargs="+", metavar="MEASURED", help="measured-run CSV (sidecar: same stem, .yaml)")
     p.add_argument("--model", choices=["backward", "forward"], default="backward",
                    help="backward (fast, default) or forward (MuJoCo on the dyno)")
