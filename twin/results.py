@@ -132,13 +132,14 @@ def run_warnings(s: dict[str, Any]) -> list[str]:
         else:
             text = (f"the van cannot follow the {s['cycle']} trace for {tr['infeasible_s']:.1f} s{at}: at full power "
                     f"it is up to {tr['max_behind_kmh']:.1f} km/h slower than the trace (counted where more than "
-                    f"{FOLLOW_TOL_KMH:g} km/h) and drives {tr['distance_deficit_m']:.0f} m less; the trace asks more "
-                    f"than the van's power gives, which no driver can make up")
+                    f"{FOLLOW_TOL_KMH:g} km/h) and drives {tr['distance_deficit_m']:.0f} m less")
             if model == "backward":
                 b = own["trace"]
-                text += (f"; it asks up to {b['max_shortfall_kw']:.1f} kW more than the van has"
+                text += (f"; the trace asks up to {b['max_shortfall_kw']:.1f} kW more than the van has"
                          + (f" ({b['overspeed_s']:.0f} s above the motor speed limit)" if b["overspeed_s"] > 0 else "")
-                         + "; energies are those of the trace it drives")
+                         + ", which no driver can make up; energies are those of the trace it drives")
+            else:
+                text += "; the trace asks more than the van's power gives, which no driver can make up"
         w.append(text)
     if model == "backward" and own["trace"].get("battery_limit_s", 0) > 0:
         w.append(f"the battery is at a current, voltage or power limit for {own['trace']['battery_limit_s']:.0f} s "

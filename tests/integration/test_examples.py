@@ -110,6 +110,8 @@ def doc_examples() -> list[Example]:
                 where = f"{rel}:{start + 1 + i}"
                 if text.startswith("twin "):
                     shell.append(Example(where, "shell", text))
+                elif lang == "text":
+                    continue  # an untagged block: its other lines are no commands (a file tree, output)
                 elif any(w in text for w in SETUP_WORDS):
                     NOT_RUN.append((where, text, "the set-up: the test runs inside it"))
                 else:
