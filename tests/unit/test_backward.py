@@ -331,3 +331,20 @@ def test_regeneration_fade_acts_on_the_rotor_inertia_too(van_params):
     assert faded["motor_torque_nm"][braking] == pytest.approx(fade[braking] * full["motor_torque_nm"][braking],
                                                               rel=1e-9, abs=1e-12)
     assert np.all(faded["motor_torque_nm"][v_mean_kph < 3.0] == 0.0)
+
+
+def test_the_road_load_law_is_one_law_on_floats_and_arrays_and_continuous_at_standstill():
+    """`absorber_force_n` (forward, floats) and `road_load_force_n` (backward, arrays) are the same
+    equation: element by element over -2..40 m/s and through the standstill ramp, to 1e-12 N; and the
+    force is continuous at v = 0 (a hand value: f0 v / standstill at v = standstill / 4)."""
+    from twin.physics.road_load import RoadLoadCoefficients, absorber_force_n, road_load_force_n
+
+    c = RoadLoadCoefficients(150.0, 2.0, 0.45, 0.05)
+    v = np.concatenate([np.linspace(-2.0, 40.0, 4201), np.linspace(-0.06, 0.06, 241), [1e-14, -1e-14, 0.0]])
+    arr = road_load_force_n(v, c)
+    flt = np.array([absorber_force_n(float(x), c, c.standstill_mps) for x in v])
+    assert np.max(np.abs(arr - flt)) < 1e-12
+    assert abs(road_load_force_n(1e-14, c) - 0.0) < 1e-9
+    assert road_load_force_n(0.0125, c) == pytest.approx(150.0 * 0.25 + 2.0 * 0.0125 + 0.45 * 0.0125**2, rel=1e-12)
+    bare = RoadLoadCoefficients(150.0, 2.0, 0.45)
+    assert road_load_force_n(0.0125, bare) == pytest.approx(150.0 + 2.0 * 0.0125 + 0.45 * 0.0125**2, rel=1e-12)

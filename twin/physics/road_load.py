@@ -38,11 +38,16 @@ def grade_force_n(mass_kg: float, gravity_mps2: float, grade: ArrayLike) -> np.n
 
 @dataclass(frozen=True, slots=True)
 class RoadLoadCoefficients:
-    """Dyno road-load law F(v) = f0 + f1 v + f2 v^2 with v in m/s (SI form of the WLTP f0/f1/f2)."""
+    """Dyno road-load law F(v) = f0 + f1 v + f2 v^2 with v in m/s (SI form of the WLTP f0/f1/f2).
+
+    `standstill_mps` ramps the constant term in over |v| < standstill_mps (see `road_load_force_n`);
+    None is the bare law with f0 sgn(v) (coefficient tables, fits on speed bands well above standstill).
+    """
 
     f0_n: float
     f1_n_per_mps: float
     f2_n_per_mps2: float
+    standstill_mps: float | None = None
 
     def as_kph(self) -> tuple[float, float, float]:
         """(f0 [N], f1 [N/(km/h)], f2 [N/(km/h)^2]), the units of WLTP road-load tables."""
@@ -62,22 +67,28 @@ def road_load_coefficients(p: VehicleParams) -> RoadLoadCoefficients:
     f1 = rl.f1_n_per_mps if rl.f1_n_per_mps is not None else 0.0
     f2 = rl.f2_n_per_mps2 if rl.f2_n_per_mps2 is not None else aero_drag_coef_n_per_mps2(
         env.air_density_kg_m3, v.drag_coef, v.frontal_area_m2)
-    return RoadLoadCoefficients(float(f0), float(f1), float(f2))
+    return RoadLoadCoefficients(float(f0), float(f1), float(f2), float(p.simulation.standstill_mps))
 
 
 def road_load_force_n(speed_mps: ArrayLike, c: RoadLoadCoefficients) -> np.ndarray:
-    """Level-road resistance F = f0 sgn(v) + f1 v + f2 v |v| [N], opposing motion.
+    """Level-road resistance F = f0 s(v) + f1 v + f2 v |v| [N], opposing motion, on arrays.
 
-    The constant term vanishes at standstill (a van at rest needs no tractive force).
+    s(v) = clip(v / standstill_mps, -1, 1): the constant term vanishes at standstill (a van at rest needs
+    no tractive force) and is ramped in over |v| < standstill_mps, so that the force is continuous in v.
+    Both models use this law (the forward model through `absorber_force_n`, its float form): a speed
+    of 1e-14 m/s left by the integrator at a stop costs 1e-13 of f0, not all of it. With
+    `c.standstill_mps` None it is the bare law f0 sgn(v).
     """
     v = np.asarray(speed_mps, dtype=float)
-    return c.f0_n * np.sign(v) + c.f1_n_per_mps * v + c.f2_n_per_mps2 * v * np.abs(v)
+    s = np.clip(v / c.standstill_mps, -1.0, 1.0) if c.standstill_mps is not None else np.sign(v)
+    return c.f0_n * s + c.f1_n_per_mps * v + c.f2_n_per_mps2 * v * np.abs(v)
 
 
 def absorber_force_n(speed_mps: float, c: RoadLoadCoefficients, standstill_mps: float) -> float:
-    """Road load for a time-stepping model (scalar, plain floats): the same law as
-    `road_load_force_n`, with the constant term ramped in over |v| < standstill_mps so that a van at
-    rest is not pushed back and forth by the sign of f0 [N] (the van's: `simulation.standstill_mps`)."""
+    """`road_load_force_n` for a time-stepping model, on plain floats (the same law, written for the
+    per-step path; tests check the two agree): the constant term ramped in over |v| < standstill_mps
+    so that a van at rest is not pushed back and forth by the sign of f0 [N] (the van's:
+    `simulation.standstill_mps`)."""
     v = speed_mps
     s = v / standstill_mps
     s = 1.0 if s > 1.0 else -1.0 if s < -1.0 else s
