@@ -500,11 +500,11 @@ class _ParamsLoader(yaml.SafeLoader):
     def compose_node(self, parent, index):  # noqa: ANN001, ANN201, D102
         if self.check_event(yaml.AliasEvent):
             mark = self.peek_event().start_mark
-            raise TwinInputError(f"{self._what}: aliases (*name) are not allowed in parameter files "
+            raise TwinInputError(f"{self._what}: aliases (*name) are not allowed in the twin's YAML files "
                                  f"(line {mark.line + 1})")
         event = self.peek_event()
         if getattr(event, "anchor", None):
-            raise TwinInputError(f"{self._what}: anchors (&name) are not allowed in parameter files "
+            raise TwinInputError(f"{self._what}: anchors (&name) are not allowed in the twin's YAML files "
                                  f"(line {event.start_mark.line + 1})")
         return super().compose_node(parent, index)
 

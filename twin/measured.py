@@ -231,16 +231,14 @@ def _overrides_list(value: Any, where: str) -> list[str]:
 
 
 def read_sidecar(path: Path) -> dict[str, Any]:
-    """The sidecar's mapping, its keys and value types checked (an unknown key is an error)."""
-    import yaml
+    """The sidecar's mapping, its keys and value types checked (an unknown key is an error).
+
+    Read with the parameter files' hardened reader (`twin.config.read_yaml`): bounded size, no anchors or
+    aliases, text keys, no duplicate keys, bounded integers."""
+    from twin.config import read_yaml
 
     where = f"sidecar '{path}'"
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError) as exc:
-        raise TwinInputError(f"{where}: cannot read: {exc}") from None
-    except yaml.YAMLError as exc:
-        raise TwinInputError(f"{where}: not valid YAML ({str(exc).splitlines()[0]})") from None
+    data = read_yaml(path, "sidecar")
     if data is None:
         return {}
     if not isinstance(data, dict):

@@ -110,6 +110,14 @@ SIDECAR_BAD = {
     "missing DAQ channel": ("channels: {I_BAT: battery_current_a}\n", "does not have"),
     "unknown key": ("final_ration: 4.3\n", "unknown key(s) final_ration"),
     "bad sign word": ("signs: {battery_current: positive}\n", "bad sign convention"),
+    # the hardened YAML reader (issue 23): the sidecar is read as the parameter files are
+    "billion laughs": ("a: &a [1, 1, 1, 1, 1, 1, 1, 1, 1]\nb: &b [*a, *a, *a, *a, *a, *a, *a, *a, *a]\n"
+                       "final_ratio: [*b, *b, *b, *b, *b, *b, *b, *b, *b]\n", "anchors (&name) are not allowed"),
+    "an alias": ("final_ratio: *r\n", "aliases (*name) are not allowed"),
+    "a key twice": ("final_ratio: 4.3\nfinal_ratio: 3.54\n", "key 'final_ratio' is given twice"),
+    "a 401-digit integer": (f"test_mass_kg: {'9' * 401}\n", "has 401 digits"),
+    "a 5001-digit integer": (f"final_ratio: {'1' * 5001}\n", "has 5001 digits"),
+    "a number as key": ("4.3: final_ratio\n", "must be a name (text)"),
 }
 
 
