@@ -16,8 +16,11 @@ per family of figures, never from one machine:
 - "forward": the MuJoCo runs and everything derived from them (the `twin compare` chain).
 The spread of a family is the largest relative difference (absolute for figures within `NEAR_ZERO` of 0,
 such as the audit residuals) between (a) the machine that recorded the golden file and an AMD EPYC machine,
-(b) the same code with the van's mass perturbed by 1e-13 and 1e-12 relative (`PERTURBATIONS`: a
-difference of the size two CPUs' floating point makes), (c) OPENBLAS/OMP threads 1 and the default.
+(b) OPENBLAS/OMP threads 1 and the default, and, for the forward family, (c) the same code with the van's
+mass perturbed by +-1e-13 and 1e-12 relative (`PERTURBATIONS`: a difference of the size two CPUs'
+floating point makes, which the forward figures showed as 2e-11 to 5e-11 under both (a) and (c)). The
+backward family's response to (c) is its linear sensitivity to the mass (5e-12 for 1e-12), not rounding
+noise, so (c) is not its spread; `--spread` still checks it against the tolerance.
 The tolerance is `SAFETY` times the spread, rounded up to a power of ten. `--spread` measures (b) again
 and fails when a family moves by more than its tolerance: a new amplification of rounding noise (a
 threshold that a speed of 1e-14 m/s crosses, say) shows up there first; the test suite runs one
