@@ -3,6 +3,7 @@ absent, one writer at a time) and one line for every way the process can be stop
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import signal
@@ -175,6 +176,36 @@ def test_a_closed_pipe_and_a_full_disk_are_one_line(tmp_path) -> None:  # noqa: 
         err = p.stderr.read()
         assert p.wait(timeout=60) == 1, err
     _one_line(err, "No space left on device")
+
+
+def _commands() -> list[str]:
+    from twin.cli.app import build_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    return sorted(sub.choices)
+
+
+def test_a_standard_output_closed_at_start_is_exit_141_for_every_command(tmp_path) -> None:  # noqa: ANN001
+    """`twin COMMAND >&-`: one line, exit 141, before any work (nothing written into the folder), for every
+    command the parser has (a new command is covered by being registered). Each is given arguments it would
+    otherwise run with (a backward run, `--out` into the folder where the command writes one)."""
+    runnable = {"run": ["--model", "backward", "--cycle", "nedc", "--out", str(tmp_path / "o")],
+                "cycles": [], "check": []}
+    commands = _commands()
+    assert len(commands) >= 12 and {"run", "cycles", "check"} <= set(commands)
+    for name in commands:
+        p = subprocess.Popen([sys.executable, "-c", "import os, sys; os.close(1); sys.argv[0] = 'twin'; "
+                              "from twin.cli import main; sys.exit(main(sys.argv[1:]))", name,
+                              *runnable.get(name, ["--help"])],
+                             cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}, stderr=subprocess.PIPE, text=True)
+        err = p.stderr.read()
+        assert p.wait(timeout=60) == 141, (name, err)
+        _one_line(err, "standard output is closed")
+    assert list(tmp_path.iterdir()) == []
+    shell = subprocess.run(f"'{sys.executable}' -m twin cycles >&-", shell=True, cwd=ROOT, capture_output=True,
+                           text=True, env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=60)
+    assert shell.returncode == 141, shell.stderr  # the shell's own form: Python starts with sys.stdout None
+    _one_line(shell.stderr, "standard output is closed")
 
 
 # ----------------------------------------------------------------------------------------------- saved runs

@@ -10,7 +10,7 @@
         that did not converge)
     4   the run ended early: the pack reached its cut-off before the end of the cycle
     130 interrupted (Ctrl-C, SIGINT)
-    141 standard output was closed (`twin cycles | head -1`)
+    141 standard output was closed (`twin cycles | head -1`; closed at start, `>&-`: before any work)
     143 terminated (SIGTERM)
 
 On every exit, temporary outputs that were not renamed into place are removed and output locks are
@@ -69,9 +69,29 @@ def _quiet_stdout() -> None:
         pass
 
 
+def _stdout_closed() -> bool:
+    """Standard output was closed before the program started (`twin cycles >&-`): Python then sets
+    sys.stdout to None. An in-memory stream (tests, an embedding program) has no descriptor and is open."""
+    if sys.stdout is None:
+        return True
+    try:
+        fd = sys.stdout.fileno()
+    except (OSError, ValueError, AttributeError):
+        return False
+    try:
+        os.fstat(fd)
+    except OSError:
+        return True
+    return False
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status (see the module docstring)."""
     from twin.io import release_outputs
+
+    if _stdout_closed():  # as a closed pipe, before any work: nothing is computed or written
+        print("twin: standard output is closed", file=sys.stderr)
+        return EXIT_PIPE
 
     previous = None
     try:
