@@ -18,7 +18,9 @@ import hashlib
 import json
 import math
 import os
+import re
 import shutil
+import sys
 import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -84,7 +86,8 @@ class OutputTarget:
         self.folder = folder
         self._lock_fd = lock_fd
         self._lock_path: Path | None = None
-        self.tmp: Path | None = Path(tempfile.mkdtemp(prefix=".twin-tmp-", dir=path.parent)) if folder else None
+        self.tmp: Path | None = (Path(tempfile.mkdtemp(prefix=_leftover_prefix(path, "tmp"), dir=path.parent))
+                                 if folder else None)
         self.committed = False
         _LIVE.append(self)
 
@@ -93,7 +96,7 @@ class OutputTarget:
         if self.folder and self.tmp is not None and not self.committed:
             old = None
             if self.path.exists():
-                old = Path(tempfile.mkdtemp(prefix=".twin-old-", dir=self.path.parent))
+                old = Path(tempfile.mkdtemp(prefix=_leftover_prefix(self.path, "old"), dir=self.path.parent))
                 os.rename(self.path, old / "x")
             os.chmod(self.tmp, 0o777 & ~_umask())  # mkdtemp makes 0700 folders; results are ordinary folders
             os.rename(self.tmp, self.path)
@@ -193,17 +196,66 @@ def claim_output(path: str | os.PathLike[str] | None, *, flag: str, folder: bool
     if not os.access(p.parent, os.W_OK):
         raise TwinInputError(f"{flag} '{p}': the folder '{p.parent}' is not writable")
     fd, lock_path = _lock(p, flag)
+    if fd is not None:  # the lock is ours: what a killed writer of this target left is stale
+        removed = remove_leftovers(p)
+        if removed:
+            print(f"warning: {flag} '{p}': removed what an interrupted twin process left "
+                  f"({', '.join(removed)})", file=sys.stderr)
     target = OutputTarget(p, folder, fd)
     target._lock_path = lock_path
     return target
+
+
+def _target_digest(p: Path) -> str:
+    """A short hash of a target's name: its lock file and temporaries carry it (long names fit)."""
+    return hashlib.sha1(os.fsencode(p.resolve().name)).hexdigest()[:16]
+
+
+def _leftover_prefix(p: Path, kind: str) -> str:
+    """`.twin-tmp-<target hash>-<pid>-`: a temporary of target `p` made by this process."""
+    return f".twin-{kind}-{_target_digest(p)}-{os.getpid()}-"
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's live process
+        return True
+    return True
+
+
+def remove_leftovers(p: Path) -> list[str]:
+    """Remove the temporaries (`.twin-tmp-`, `.twin-old-`) of target `p` whose process is gone (a SIGKILL
+    leaves them; no handler runs). Called with the target's lock held, so no live writer owns them.
+    Returns the names removed."""
+    pattern = re.compile(rf"^\.twin-(?:tmp|old)-{_target_digest(p)}-(\d+)-")
+    removed = []
+    try:
+        entries = list(os.scandir(p.parent))
+    except OSError:
+        return removed
+    for e in entries:
+        m = pattern.match(e.name)
+        if not m or int(m.group(1)) == os.getpid() or _pid_alive(int(m.group(1))):
+            continue
+        try:
+            if e.is_dir(follow_symlinks=False):
+                shutil.rmtree(e.path)
+            else:
+                os.unlink(e.path)
+        except OSError:
+            continue
+        removed.append(e.name)
+    return sorted(removed)
 
 
 def _lock(p: Path, flag: str) -> tuple[int | None, Path | None]:
     """An exclusive lock on `p`'s lock file (next to it, named by a hash so long names fit)."""
     if fcntl is None:
         return None, None
-    digest = hashlib.sha1(os.fsencode(p.resolve().name)).hexdigest()[:16]
-    lock_path = p.parent / f".twin-lock-{digest}"
+    lock_path = p.parent / f".twin-lock-{_target_digest(p)}"
     while True:
         fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o666)
         try:
@@ -241,7 +293,7 @@ def atomic_write(path: str | os.PathLike[str], writer: Callable[[str], None]) ->
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     # a short temporary name: the target's own name may already be near the file system's limit
-    fd, tmp = tempfile.mkstemp(prefix=".twin-tmp-", suffix=p.suffix, dir=p.parent)
+    fd, tmp = tempfile.mkstemp(prefix=_leftover_prefix(p, "tmp"), suffix=p.suffix, dir=p.parent)
     os.close(fd)
     try:
         writer(tmp)

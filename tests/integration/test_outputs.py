@@ -163,6 +163,35 @@ def test_sigterm_is_one_line_exit_143_and_leaves_no_temporary_files(tmp_path) ->
     assert sorted(p.name for p in tmp_path.iterdir()) == ["long.csv"]
 
 
+def test_after_sigkill_the_next_writer_of_the_target_removes_the_leftovers(tmp_path) -> None:  # noqa: ANN001
+    """SIGKILL runs no handler: the lock file and the temporary folder stay. The next writer of the same
+    target (its lock held, the killed PID gone) removes them and says so in one warning line; a
+    temporary of another target, or of a live process, is left alone."""
+    out = tmp_path / "run"
+    long = tmp_path / "long.csv"
+    long.write_text("time_s,speed_kmh\n" + "".join(f"{k},{30 if k > 5 else 5 * k}\n" for k in range(20001)))
+    p = _sub("run", "dyno", "--cycle", str(long), "--out", str(out), stdout=subprocess.DEVNULL)
+    deadline = time.monotonic() + 30.0
+    while not _leftovers(tmp_path) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    time.sleep(0.5)
+    p.kill()
+    p.wait(timeout=30)
+    p.stderr.close()
+    left = _leftovers(tmp_path)
+    assert any(n.startswith(".twin-tmp-") for n in left) and any(n.startswith(".twin-lock-") for n in left), left
+    other = tmp_path / f".twin-tmp-{'0' * 16}-{os.getpid()}-keep"  # another target's, a live process's
+    other.mkdir()
+    again = subprocess.run([sys.executable, "-m", "twin", "run", "--model", "backward", "--cycle", "nedc",
+                            "--out", str(out)], cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)},
+                           capture_output=True, text=True, timeout=120)
+    assert again.returncode == 0, again.stderr
+    notes = [ln for ln in again.stderr.splitlines() if "interrupted twin process" in ln]
+    assert len(notes) == 1 and notes[0].startswith("warning: --out"), again.stderr
+    assert _leftovers(tmp_path) == [other.name]
+    assert (out / "summary.json").is_file()
+
+
 def test_a_closed_pipe_and_a_full_disk_are_one_line(tmp_path) -> None:  # noqa: ANN001
     r, w = os.pipe()
     os.close(r)  # the reader is gone before anything is written (`twin cycles | head -0`)
