@@ -101,6 +101,23 @@ def test_plots_show_the_fit(hidden_runs, capsys, tmp_path):
     assert sorted(p.name for p in plots.iterdir()) == names  # untouched
 
 
+def test_an_interrupt_while_the_plots_are_drawn_leaves_neither_output(hidden_runs, capsys, tmp_path, monkeypatch):
+    """Ctrl-C (or SIGTERM, which unwinds the same way) while --plots is drawn: exit 130 and neither the fit file
+    nor the plots folder exists; the fit file used to be in place already (issue 23)."""
+    from twin import calibration
+
+    def interrupted(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(calibration, "before_after_figure", interrupted)
+    out, plots = tmp_path / "fitted.yaml", tmp_path / "plots"
+    code = main(["calibrate", hidden_runs[0], "--fit", "road_load.f0_n", "--out", str(out), "--plots", str(plots)])
+    _, err = capsys.readouterr()
+    assert code == 130, err
+    assert not out.exists() and not plots.exists()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".twin-")]
+
+
 def test_unidentifiable_pair_is_named(hidden_runs, capsys):
     code = main(["calibrate", hidden_runs[0], "--fit", "driveline.gearbox_efficiency,driveline.final_drive_efficiency",
                  "--smooth", "0"])

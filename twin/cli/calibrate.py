@@ -165,9 +165,11 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     else:
         for w in fit["warnings"]:
             print(f"warning: {w}")
+    if plots is not None:  # filled first, put in place last: an interrupted command leaves no output at all
+        _write_plots(plots, fit, runs, before, after, targets)
     write_file_output(args, target, text, "fitted parameter file")
     if plots is not None:
-        _write_plots(plots, fit, runs, before, after, targets)
+        plots.commit()
         if not args.json:
             print(f"plots written to {plots.path}/")
     return 0
@@ -179,7 +181,7 @@ PLOT_FILES = ("calibration.json", "correlation.png", "targets.png")
 
 def _write_plots(plots: Any, fit: dict[str, Any], runs: list[Any], before: list[dict[str, Any]],
                  after: list[dict[str, Any]], targets: Any) -> None:
-    """Fill the --plots folder under its temporary name, then rename it into place."""
+    """Fill the --plots folder under its temporary name (the caller renames it into place)."""
     import matplotlib.pyplot as plt
 
     from twin import calibration
@@ -197,7 +199,6 @@ def _write_plots(plots: Any, fit: dict[str, Any], runs: list[Any], before: list[
         save_figure(fig, out / name)
         plt.close(fig)
     write_text(out / "calibration.json", to_json(fit) + "\n")
-    plots.commit()
 
 
 def _num(x: float | None) -> str:
