@@ -299,3 +299,20 @@ def test_video_into_the_new_out_folder(tmp_path):
     except Exception as exc:  # a missing GL context is the only acceptable failure here
         assert "OpenGL" in str(exc) or "GL" in str(exc), exc
     assert not out.exists()
+
+
+def test_an_encoder_failure_is_a_refused_write_exit_1(run, tmp_path, monkeypatch, capsys) -> None:  # noqa: ANN001
+    """ffmpeg failing under the video (a full disk, say) is the system refusing the write: one line naming the
+    file, exit status 1 like every other writer (it was 2, a bad input), and no video left."""
+    from twin import cli
+
+    def full_disk(video, *args, **kwargs):  # noqa: ANN001, ANN002, ANN003, ANN202
+        raise render.EncoderError("ffmpeg failed (exit 1): No space left on device")
+
+    monkeypatch.setattr(render, "render_video", full_disk)
+    video = tmp_path / "v.mp4"
+    code = cli.main(["render", str(run[1]), "--video", str(video), "--quality", "draft"])
+    _, err = capsys.readouterr()
+    assert code == 1, err
+    assert err.count("\n") == 1 and "No space left on device" in err and str(video) in err, err
+    assert not video.exists()

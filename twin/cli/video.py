@@ -197,10 +197,13 @@ def render_run_result(args: argparse.Namespace, result: Any, params: Any, scene_
 
 
 def render_record(video: str | Path, scene_path: str | Path, params: Any, record: Any, settings: Any):  # noqa: ANN201
-    """Render a `twin.render.RunRecord` to `video`; an encoder failure becomes one TwinInputError line."""
+    """Render a `twin.render.RunRecord` to `video`. An encoder failure is the system refusing the write
+    (ffmpeg: disk full, killed, an I/O error): an OSError, so exit status 1 like every other writer."""
+    import errno
+
     from twin import render
 
     try:
         return render.render_video(video, scene_path, params, record, settings, progress=_progress())
-    except render.EncoderError as exc:  # ffmpeg failed (disk full, killed)
-        raise TwinInputError(f"writing '{video}' failed: {first_line(exc)}") from None
+    except render.EncoderError as exc:
+        raise OSError(errno.EIO, f"writing the video failed: {first_line(exc)}", str(video)) from None
