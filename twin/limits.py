@@ -11,6 +11,14 @@ MAX_CYCLE_ROWS = 500_000
 MAX_CYCLE_FILE_BYTES = 50_000_000
 """Size of a cycle CSV file, checked before it is read."""
 
+MAX_MEASURED_FILE_BYTES = 200_000_000
+"""Size of a measured-run CSV file, checked before it is read (a 10 Hz D3 test of an hour with its hundred
+columns is about 30 MB)."""
+
+MAX_CSV_EXTRA_LINES = 10_000
+"""Lines of a measured-run CSV besides its data rows (header, `#` comments, blank lines): with
+`MAX_CYCLE_ROWS` the line count that refuses a file before it is parsed."""
+
 MAX_CYCLE_STEP_S = 10.0
 """Largest time step between two cycle samples: the backward model holds speed, acceleration and the
 battery's state of charge constant over one step, which stops being a driving cycle long before a

@@ -52,6 +52,7 @@ import numpy as np
 
 from twin.errors import TwinInputError
 from twin.gears import PrescribedGears
+from twin.limits import MAX_CSV_EXTRA_LINES, MAX_CYCLE_ROWS, MAX_MEASURED_FILE_BYTES
 from twin.units import KPH_TO_MPS, KW_TO_W, RPM_TO_RAD_S
 
 MIN_DURATION_S = 10.0
@@ -317,6 +318,26 @@ def _nan_stretches(x: np.ndarray) -> list[tuple[int, int]]:
     return [(int(a), int(b - a)) for a, b in zip(starts, ends)]
 
 
+def _check_size(path: Path, where: str) -> None:
+    """Refuse a file too large to be a measured run before it is parsed: its size in bytes, then its line
+    count (read in blocks, nothing kept: a 10-million-row file is refused in a fraction of a second)."""
+    try:
+        size = path.stat().st_size
+        if size > MAX_MEASURED_FILE_BYTES:
+            raise TwinInputError(f"{where}: {size / 1e6:.0f} MB is larger than the {MAX_MEASURED_FILE_BYTES / 1e6:.0f} "
+                                 "MB a measured run may have")
+        max_lines = MAX_CYCLE_ROWS + MAX_CSV_EXTRA_LINES
+        lines = 0
+        with path.open("rb") as fh:
+            while block := fh.read(1 << 20):
+                lines += block.count(b"\n")
+                if lines > max_lines:
+                    raise TwinInputError(f"{where}: more than {max_lines} lines; a measured run has at most "
+                                         f"{MAX_CYCLE_ROWS} samples")
+    except OSError as exc:
+        raise TwinInputError(f"{where}: cannot read: {exc.strerror or exc}") from None
+
+
 def read_measured(path: str | os.PathLike[str], sidecar: str | os.PathLike[str] | None = None) -> MeasuredRun:
     """Read and validate a measured run (see the module docstring); the sidecar defaults to `<stem>.yaml`.
 
@@ -332,6 +353,7 @@ def read_measured(path: str | os.PathLike[str], sidecar: str | os.PathLike[str] 
         raise TwinInputError(f"sidecar '{side_path}': file not found")
     meta = read_sidecar(side_path) if side_path.is_file() else {}
     rename = {k.strip().lower(): v.strip().lower() for k, v in (meta.get("channels") or {}).items()}
+    _check_size(path, where)
     try:
         with path.open("r", encoding="utf-8-sig", newline="") as fh:
             rows = [(n + 1, r) for n, r in enumerate(csv.reader(fh))]

@@ -158,3 +158,22 @@ def test_short_dropout_is_accepted_and_reported(tmp_path):
 def test_missing_file_is_input_error(tmp_path):
     with pytest.raises(TwinInputError, match="file not found"):
         read_measured(tmp_path / "nope.csv")
+
+
+def test_a_measured_csv_too_large_is_refused_before_it_is_parsed(tmp_path, capsys, monkeypatch):
+    """Size, then line count, before any parsing (issue 23): one line through `twin validate`, exit 2, nothing
+    written. The line count is the real limit (500 000 samples + 10 000 other lines); the byte limit is
+    lowered here so that the test writes a small file."""
+    from twin import measured
+    from twin.limits import MAX_CSV_EXTRA_LINES, MAX_CYCLE_ROWS
+
+    many = tmp_path / "many.csv"
+    with many.open("w") as fh:
+        fh.write("time_s,speed_kmh\n")
+        fh.write("0.1,0\n" * (MAX_CYCLE_ROWS + MAX_CSV_EXTRA_LINES + 1))
+    _assert_rejected(capsys, tmp_path, many, f"more than {MAX_CYCLE_ROWS + MAX_CSV_EXTRA_LINES} lines")
+    big = write(tmp_path / "big.csv", make_columns())
+    monkeypatch.setattr(measured, "MAX_MEASURED_FILE_BYTES", big.stat().st_size - 1)
+    _assert_rejected(capsys, tmp_path, big, "MB a measured run may have")
+    monkeypatch.setattr(measured, "MAX_MEASURED_FILE_BYTES", big.stat().st_size)
+    assert read_measured(big).duration_s > 0  # at the limit: read
