@@ -3,6 +3,7 @@ absent, one writer at a time) and one line for every way the process can be stop
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import signal
@@ -162,6 +163,35 @@ def test_sigterm_is_one_line_exit_143_and_leaves_no_temporary_files(tmp_path) ->
     assert sorted(p.name for p in tmp_path.iterdir()) == ["long.csv"]
 
 
+def test_after_sigkill_the_next_writer_of_the_target_removes_the_leftovers(tmp_path) -> None:  # noqa: ANN001
+    """SIGKILL runs no handler: the lock file and the temporary folder stay. The next writer of the same
+    target (its lock held, the killed PID gone) removes them and says so in one warning line; a
+    temporary of another target, or of a live process, is left alone."""
+    out = tmp_path / "run"
+    long = tmp_path / "long.csv"
+    long.write_text("time_s,speed_kmh\n" + "".join(f"{k},{30 if k > 5 else 5 * k}\n" for k in range(20001)))
+    p = _sub("run", "dyno", "--cycle", str(long), "--out", str(out), stdout=subprocess.DEVNULL)
+    deadline = time.monotonic() + 30.0
+    while not _leftovers(tmp_path) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    time.sleep(0.5)
+    p.kill()
+    p.wait(timeout=30)
+    p.stderr.close()
+    left = _leftovers(tmp_path)
+    assert any(n.startswith(".twin-tmp-") for n in left) and any(n.startswith(".twin-lock-") for n in left), left
+    other = tmp_path / f".twin-tmp-{'0' * 16}-{os.getpid()}-keep"  # another target's, a live process's
+    other.mkdir()
+    again = subprocess.run([sys.executable, "-m", "twin", "run", "--model", "backward", "--cycle", "nedc",
+                            "--out", str(out)], cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)},
+                           capture_output=True, text=True, timeout=120)
+    assert again.returncode == 0, again.stderr
+    notes = [ln for ln in again.stderr.splitlines() if "interrupted twin process" in ln]
+    assert len(notes) == 1 and notes[0].startswith("warning: --out"), again.stderr
+    assert _leftovers(tmp_path) == [other.name]
+    assert (out / "summary.json").is_file()
+
+
 def test_a_closed_pipe_and_a_full_disk_are_one_line(tmp_path) -> None:  # noqa: ANN001
     r, w = os.pipe()
     os.close(r)  # the reader is gone before anything is written (`twin cycles | head -0`)
@@ -175,6 +205,36 @@ def test_a_closed_pipe_and_a_full_disk_are_one_line(tmp_path) -> None:  # noqa: 
         err = p.stderr.read()
         assert p.wait(timeout=60) == 1, err
     _one_line(err, "No space left on device")
+
+
+def _commands() -> list[str]:
+    from twin.cli.app import build_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    return sorted(sub.choices)
+
+
+def test_a_standard_output_closed_at_start_is_exit_141_for_every_command(tmp_path) -> None:  # noqa: ANN001
+    """`twin COMMAND >&-`: one line, exit 141, before any work (nothing written into the folder), for every
+    command the parser has (a new command is covered by being registered). Each is given arguments it would
+    otherwise run with (a backward run, `--out` into the folder where the command writes one)."""
+    runnable = {"run": ["--model", "backward", "--cycle", "nedc", "--out", str(tmp_path / "o")],
+                "cycles": [], "check": []}
+    commands = _commands()
+    assert len(commands) >= 12 and {"run", "cycles", "check"} <= set(commands)
+    for name in commands:
+        p = subprocess.Popen([sys.executable, "-c", "import os, sys; os.close(1); sys.argv[0] = 'twin'; "
+                              "from twin.cli import main; sys.exit(main(sys.argv[1:]))", name,
+                              *runnable.get(name, ["--help"])],
+                             cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}, stderr=subprocess.PIPE, text=True)
+        err = p.stderr.read()
+        assert p.wait(timeout=60) == 141, (name, err)
+        _one_line(err, "standard output is closed")
+    assert list(tmp_path.iterdir()) == []
+    shell = subprocess.run(f"'{sys.executable}' -m twin cycles >&-", shell=True, cwd=ROOT, capture_output=True,
+                           text=True, env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=60)
+    assert shell.returncode == 141, shell.stderr  # the shell's own form: Python starts with sys.stdout None
+    _one_line(shell.stderr, "standard output is closed")
 
 
 # ----------------------------------------------------------------------------------------------- saved runs

@@ -110,6 +110,14 @@ SIDECAR_BAD = {
     "missing DAQ channel": ("channels: {I_BAT: battery_current_a}\n", "does not have"),
     "unknown key": ("final_ration: 4.3\n", "unknown key(s) final_ration"),
     "bad sign word": ("signs: {battery_current: positive}\n", "bad sign convention"),
+    # the hardened YAML reader (issue 23): the sidecar is read as the parameter files are
+    "billion laughs": ("a: &a [1, 1, 1, 1, 1, 1, 1, 1, 1]\nb: &b [*a, *a, *a, *a, *a, *a, *a, *a, *a]\n"
+                       "final_ratio: [*b, *b, *b, *b, *b, *b, *b, *b, *b]\n", "anchors (&name) are not allowed"),
+    "an alias": ("final_ratio: *r\n", "aliases (*name) are not allowed"),
+    "a key twice": ("final_ratio: 4.3\nfinal_ratio: 3.54\n", "key 'final_ratio' is given twice"),
+    "a 401-digit integer": (f"test_mass_kg: {'9' * 401}\n", "has 401 digits"),
+    "a 5001-digit integer": (f"final_ratio: {'1' * 5001}\n", "has 5001 digits"),
+    "a number as key": ("4.3: final_ratio\n", "must be a name (text)"),
 }
 
 
@@ -150,3 +158,22 @@ def test_short_dropout_is_accepted_and_reported(tmp_path):
 def test_missing_file_is_input_error(tmp_path):
     with pytest.raises(TwinInputError, match="file not found"):
         read_measured(tmp_path / "nope.csv")
+
+
+def test_a_measured_csv_too_large_is_refused_before_it_is_parsed(tmp_path, capsys, monkeypatch):
+    """Size, then line count, before any parsing (issue 23): one line through `twin validate`, exit 2, nothing
+    written. The line count is the real limit (500 000 samples + 10 000 other lines); the byte limit is
+    lowered here so that the test writes a small file."""
+    from twin import measured
+    from twin.limits import MAX_CSV_EXTRA_LINES, MAX_CYCLE_ROWS
+
+    many = tmp_path / "many.csv"
+    with many.open("w") as fh:
+        fh.write("time_s,speed_kmh\n")
+        fh.write("0.1,0\n" * (MAX_CYCLE_ROWS + MAX_CSV_EXTRA_LINES + 1))
+    _assert_rejected(capsys, tmp_path, many, f"more than {MAX_CYCLE_ROWS + MAX_CSV_EXTRA_LINES} lines")
+    big = write(tmp_path / "big.csv", make_columns())
+    monkeypatch.setattr(measured, "MAX_MEASURED_FILE_BYTES", big.stat().st_size - 1)
+    _assert_rejected(capsys, tmp_path, big, "MB a measured run may have")
+    monkeypatch.setattr(measured, "MAX_MEASURED_FILE_BYTES", big.stat().st_size)
+    assert read_measured(big).duration_s > 0  # at the limit: read
