@@ -133,14 +133,18 @@ def help_commands() -> list[str]:
     return [m.group(1) for m in re.finditer(r"^ {4}([a-z][a-z-]*)(?: |$)", block, flags=re.M)]
 
 
+EXAMPLES_HEAD = re.compile(r"^examples?( \(.*\))?:(?: (twin .*))?$")
+
+
 def help_examples_of(text: str) -> list[str]:
     """The examples under "example(s) [(note)]:" of one --help text, continuations joined."""
     lines = text.splitlines()
-    heads = [i for i, line in enumerate(lines) if re.match(r"^examples?( \(.*\))?:$", line)]
+    heads = [(i, m) for i, line in enumerate(lines) if (m := EXAMPLES_HEAD.match(line))]
     if not heads:
         return []
-    body = []
-    for line in lines[heads[0] + 1:]:
+    i, m = heads[0]
+    body = ["  " + m.group(2)] if m.group(2) else []  # "example: twin ..." on the heading's line
+    for line in lines[i + 1:]:
         if not line.startswith("  "):
             break
         body.append(line)
@@ -237,7 +241,7 @@ def test_every_command_has_help_examples_that_fit() -> None:
         exs = help_examples_of(text)
         assert exs, f"twin {cmd} --help has no examples"
         assert all(e.startswith(f"twin {cmd} ") or e == f"twin {cmd}" for e in exs), (cmd, exs)
-        i = next(i for i, line in enumerate(text.splitlines()) if re.match(r"^examples?( \(.*\))?:$", line))
+        i = next(i for i, line in enumerate(text.splitlines()) if EXAMPLES_HEAD.match(line))
         for line in text.splitlines()[i:]:
             assert len(line) <= HELP_WIDTH, f"twin {cmd} --help: {len(line)} columns: {line}"
 
