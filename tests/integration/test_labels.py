@@ -80,7 +80,8 @@ def test_grades_column_says_cannot_follow_not_worse(capsys):
 
 
 def test_plot_axes_name_the_units_of_their_values(tmp_path, monkeypatch, capsys):
-    """Every y label of the validation plots is words and a unit; the battery power drawn is in kW."""
+    """Every y label of the validation and calibration plots is words and a unit; the battery power drawn is
+    in kW (the issue's example: `twin calibrate --plots` labelled it `battery_power_w [kW]`)."""
     import matplotlib.figure
 
     seen: list[tuple[str, list[tuple[str, float]]]] = []
@@ -91,19 +92,23 @@ def test_plot_axes_name_the_units_of_their_values(tmp_path, monkeypatch, capsys)
         for ax in fig.axes:
             ys = [float(np.nanmax(np.abs(line.get_ydata()))) for line in ax.get_lines() if len(line.get_ydata()) > 2]
             rows.append((ax.get_ylabel(), max(ys) if ys else 0.0))
-        seen.append((str(fname), rows))
+        seen.append((fig.axes[0].get_title() if fig.axes else "", rows))  # files are written under temporary names
         return original(fig, fname, *a, **k)
 
     monkeypatch.setattr(matplotlib.figure.Figure, "savefig", record)
     code, _, err = _run(capsys, ["validate", MEASURED, "--out", str(tmp_path / "val")])
     assert code == 0, err
+    code, _, err = _run(capsys, ["calibrate", MEASURED, "--fit", "road_load.f2_n_per_mps2",
+                                 "--plots", str(tmp_path / "fit")])
+    assert code == 0, err
     labels = [(name, label, peak) for name, rows in seen for label, peak in rows if label]
+    assert any("before and after the fit" in name for name, _, _ in labels), [n for n, _ in seen]
     assert labels
     for name, label, peak in labels:
         assert not re.search(r"_(w|a|n|kw)\b", label), (name, label)  # no column names with a unit suffix
         assert re.search(r"\[[^\]]+\]", label), (name, label)
     power = [(n, peak) for n, label, peak in labels if label.startswith("battery power [kW]")]
-    assert power
+    assert any("before and after the fit" in n for n, _ in power) and any("test vs model" in n for n, _ in power), power
     # the example's battery power peaks at tens of kW: drawn in W it would read thousands
     assert all(5.0 < peak < 100.0 for _, peak in power), power
 
