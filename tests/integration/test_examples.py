@@ -14,8 +14,9 @@ A command that an earlier one already ran word for word (comments aside) is not 
 there, as they would be for a user working through the pages in one clone. Each runs in bash (redirections
 as typed) with a time limit; it must exit with status 0. Videos are made at a draft size: every command with
 `--video` gets `--size 480x270 --fps 1` (documented options; the smallest size that keeps the overlays) put in
-front of its own options, so that a size the example gives itself still wins; nothing else is changed or
-skipped. The counts are printed at the end of the session (tests/conftest.py) and checked below.
+front of its own options, so that a size the example gives itself still wins; nothing else is changed. On a
+machine where no OpenGL context can be made the video examples are skipped with that reason (as the render tests
+are); nothing else is skipped. The counts are printed at the end of the session (tests/conftest.py) and checked below.
 
 Every example of `--help` is a single command of at most `HELP_WIDTH` columns per line, so that it copies
 and pastes unwrapped; every command has at least one.
@@ -40,7 +41,7 @@ from twin.cli import main
 
 ROOT = Path(__file__).resolve().parents[2]
 TIME_LIMIT_S = 300
-"""Per example; the slowest (`twin report`) takes about 25 s on the 2-core machine when it is idle."""
+"""Per example. The slowest, `twin report`, took 101 s on the shared 2-core machine at a load average of 12."""
 HELP_WIDTH = 100
 VIDEO_DRAFT = "--size 480x270 --fps 1"
 SETUP_WORDS = ("python3 -m venv", "python -m pytest", "pip install")
@@ -162,7 +163,7 @@ def help_examples() -> list[Example]:
 DOC_EXAMPLES = doc_examples()
 HELP_EXAMPLES = help_examples()
 ALL = DOC_EXAMPLES + HELP_EXAMPLES
-COUNTS = {"run": {}, "reused": {}, "failed": {}}
+COUNTS = {"run": {}, "reused": {}, "failed": {}, "skipped": {}}
 
 
 def _group(ex: Example) -> str:
@@ -208,10 +209,35 @@ def _run(ex: Example, clone: dict) -> subprocess.CompletedProcess:
                           timeout=TIME_LIMIT_S)
 
 
+def _draws(ex: Example) -> bool:
+    """The example renders a video (it needs an OpenGL context)."""
+    words = ex.text.split()
+    return ex.kind == "shell" and ("--video" in words or words[:2] == ["twin", "render"])
+
+
+_GL: dict = {}
+
+
+def _gl_status() -> tuple[bool, str]:
+    """Whether an OpenGL context can be made, probed once in a fresh process (as tests/integration/test_render.py
+    does in its own): without one, the video examples are skipped with the probe's reason, never silently."""
+    if not _GL:
+        probe = subprocess.run([sys.executable, "-c", "from twin import render; ok, why = render.gl_status(); "
+                                "print(int(ok)); print(why)"], capture_output=True, text=True, timeout=120)
+        out = probe.stdout.splitlines()
+        _GL["status"] = (bool(out) and out[0] == "1", " ".join(out[1:]) or probe.stderr.strip()[-300:])
+    return _GL["status"]
+
+
 @pytest.mark.parametrize("ex", ALL, ids=[e.id for e in ALL])
 def test_documented_example_runs(ex: Example, clone: dict) -> None:
     group = _group(ex)
     key = (ex.kind, _key(ex.text))
+    if _draws(ex):
+        ok, why = _gl_status()
+        if not ok:
+            COUNTS["skipped"][group] = COUNTS["skipped"].get(group, 0) + 1
+            pytest.skip(f"no OpenGL context: {why}")
     if key in clone["done"]:
         first = clone["done"][key]
         COUNTS["reused"][group] = COUNTS["reused"].get(group, 0) + 1
@@ -266,7 +292,8 @@ def summary_lines() -> list[str]:
         n_all = sum(_group(e) == group for e in ALL)
         lines.append(f"  {group}: {n_all} examples, {COUNTS['run'].get(group, 0)} run, "
                      f"{COUNTS['reused'].get(group, 0)} the same as one run before, "
-                     f"{COUNTS['failed'].get(group, 0)} failed")
+                     f"{COUNTS['failed'].get(group, 0)} failed"
+                     + (f", {COUNTS['skipped'][group]} skipped (no OpenGL context)" if COUNTS["skipped"].get(group) else ""))
     lines.append(f"  videos at a draft size: {VIDEO_DRAFT} added to every command with --video")
     for where, text, why in NOT_RUN:
         lines.append(f"  not run: {where} `{text[:70]}` ({why})")
