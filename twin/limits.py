@@ -33,3 +33,9 @@ MAX_REPETITIONS = 10_000
 
 MAX_VIDEO_FRAMES = 200_000
 """Frames of one video (111 min at 30 frames/s; a whole WLTC at the default time-lapse has 3600)."""
+
+MAX_MAP_FILE_BYTES = 20_000_000
+"""Size of a motor loss-map CSV (`motor.map_file`), checked before it is read (the shipped maps are under 0.2 MB)."""
+
+MAX_MAP_NODES = 250_000
+"""Grid nodes (rows) of a motor loss map, e.g. 500 speeds x 500 torques (the shipped ones have at most 2337)."""

@@ -283,12 +283,15 @@ def test_csv_round_trip(tmp_path):
     np.testing.assert_array_equal(back.torque_nm, m.torque_nm)
     np.testing.assert_array_equal(back.loss_grid_w, m.loss_grid_w)
     assert back.source == str(path)
-    # Row order does not matter.
+    # Rows out of grid order are refused with the line (the axes are read off the file in order): the header
+    # is line 1, the 7 torques at 400 rad/s lines 2-8, so 350 rad/s comes on line 9.
     lines = text.splitlines()
     rows = lines[3:]
     shuffled = tmp_path / "shuffled.csv"
     shuffled.write_text("\n".join([lines[2], *rows[::-1]]) + "\n")
-    np.testing.assert_array_equal(MotorMap.from_csv(shuffled).loss_grid_w, m.loss_grid_w)
+    with pytest.raises(TwinInputError, match=r"line 9: speed 350.0 rad/s after 400.0 rad/s: the speed axis must "
+                                             r"increase"):
+        MotorMap.from_csv(shuffled)
 
 
 _GOOD_ROWS = [f"{s},{t},{1.0 + s + t + 10.0}" for s in (0.0, 10.0, 20.0) for t in (-5.0, 0.0, 5.0)]
@@ -314,6 +317,18 @@ def _bad_csv_cases() -> dict[str, tuple[str, str]]:
         "field_count": ("\n".join([*good[:-1], "20.0,5.0"]), "fields"),
         "no_header": ("# only a comment\n", "no header"),
         "speed_not_from_zero": ("\n".join([header, *(_shift_first_speed(r) for r in _GOOD_ROWS)]), "start at 0"),
+        "no_generating_quadrant": ("\n".join([header, *(r for r in _GOOD_ROWS if ",-5.0," not in r)]),
+                                   "missing quadrant: no generating (torque < 0) torques"),
+        "no_motoring_quadrant": ("\n".join([header, *(r for r in _GOOD_ROWS if ",5.0," not in r)]),
+                                 "missing quadrant: no motoring (torque > 0) torques"),
+        "speed_axis_back": ("\n".join([header, *_GOOD_ROWS[3:6], *_GOOD_ROWS[:3], *_GOOD_ROWS[6:]]),
+                            "line 5: speed 0.0 rad/s after 10.0 rad/s: the speed axis must increase"),
+        "torque_axis_back": ("\n".join([header, _GOOD_ROWS[1], _GOOD_ROWS[0], *_GOOD_ROWS[2:]]),
+                             "line 3: torque -5.0 N m after 0.0 N m: the torque axis must increase"),
+        "efficiency_above_1": ("\n".join([*good[:-1], "20.0,5.0,-10.0"]),
+                               "line 10: speed 20.0 rad/s, torque 5.0 N m: negative loss_w -10.0 W (an efficiency "
+                               "of 1.111, outside (0, 1])"),
+        "inf": ("\n".join([*good[:-1], "20.0,5.0,inf"]), "line 10: non-finite value 'inf' (NaN or inf)"),
     }
 
 
@@ -328,6 +343,22 @@ def test_bad_csv_raises(tmp_path, case):
     assert word in msg
     assert str(path) in msg
     assert "\n" not in msg
+
+
+def test_map_size_limits(tmp_path, monkeypatch):
+    """A map over twin.limits.MAX_MAP_FILE_BYTES or MAX_MAP_NODES is refused before it is read in full."""
+    from twin import limits
+
+    path = tmp_path / "good.csv"
+    path.write_text("speed_rad_s,torque_nm,loss_w\n" + "\n".join(_GOOD_ROWS) + "\n")
+    MotorMap.from_csv(path)  # the baseline reads
+    monkeypatch.setattr(limits, "MAX_MAP_NODES", 8)
+    with pytest.raises(TwinInputError, match=f"{path}: line 10: more than 8 grid nodes, the limit"):
+        MotorMap.from_csv(path)
+    monkeypatch.setattr(limits, "MAX_MAP_FILE_BYTES", 100)
+    with pytest.raises(TwinInputError, match=f"{path}: motor map file of {path.stat().st_size} bytes, more than the "
+                                             "limit of 100"):
+        MotorMap.from_csv(path)
 
 
 def test_missing_file_raises(tmp_path):

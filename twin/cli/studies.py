@@ -73,6 +73,20 @@ def _executor(args: argparse.Namespace, default: str, desc: str):  # noqa: ANN20
                          timeout_s=getattr(args, "dask_timeout", 10.0), desc=desc)
 
 
+def _maps(args: argparse.Namespace, params: Any) -> dict | None:  # noqa: ANN401
+    """--maps: one parameter set per named motor map, each map read and checked now; None without --maps."""
+    if getattr(args, "maps", None) is None:
+        return None
+    from twin.studies import maps
+
+    return maps.params_per_map(params, maps.parse_maps(args.maps))
+
+
+MAPS_HELP = ("run over motor maps: 'all' or a comma list of loss-model, mc_ac25, mc_ac30, mc_ac83 (the shipped "
+             "loss-model map and three measured induction maps scaled to the van, models/van/maps/README.md); with "
+             "final ratios 4.3 and 3.54 the saving of 3.54 is given as a band across the measured maps")
+
+
 def _model_and_scene(args: argparse.Namespace) -> None:
     from twin.studies import check_model
 
@@ -91,14 +105,21 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     frs = parse_ratios(args.fr_spec if args.fr_spec is not None else DEFAULT_SWEEP_FR)
     cycles = _cycles(args.cycle, params, args)
     _model_and_scene(args)
+    by_map = _maps(args, params)
     out = check_outputs(args.out, study.OUTPUT_FILES, args.force)
     ex = _executor(args, "local", "sweep") if (args.model != "backward" or args.dask or args.workers) else None
     try:
-        result = study.run_sweep(params, cycles, frs, model=args.model, gear_strategy=args.gears, scene=args.scene,
-                                 executor=ex)
+        if by_map is not None:
+            result = study.run_sweep_maps(by_map, cycles, frs, model=args.model, gear_strategy=args.gears,
+                                          scene=args.scene, executor=ex)
+        else:
+            result = study.run_sweep(params, cycles, frs, model=args.model, gear_strategy=args.gears,
+                                     scene=args.scene, executor=ex)
     finally:
         if ex is not None:
             ex.close()
+    if by_map is not None:
+        return emit(args, result, study.format_text_maps(result), out, lambda d: study.write_outputs_maps(d, result))
     return emit(args, result, study.format_text(result), out, lambda d: study.write_outputs(d, result))
 
 
@@ -255,6 +276,7 @@ def register(subparsers: Any) -> None:
     _fr_option(p, DEFAULT_SWEEP_FR)
     p.add_argument("--cycle", default="nedc,wltc2,wltc3b", help="comma list of cycles (default nedc,wltc2,wltc3b)")
     wltc.add_cycle_options(p)
+    p.add_argument("--maps", metavar="NAMES", default=None, help=MAPS_HELP + " (default: the parameter file's map)")
     _model_opts(p)
     _executor_opts(p)
     _outputs(p, sweep.OUTPUT_FILES)

@@ -289,10 +289,11 @@ def _validate_grid(speed_rad_s: np.ndarray, torque_nm: np.ndarray, loss_w: np.nd
         raise TwinInputError(f"{source}: speed_rad_s and torque_nm grids must be strictly increasing")
     if speed_rad_s[0] != 0.0:
         raise TwinInputError(f"{source}: the speed grid must start at 0 rad/s, starts at {speed_rad_s[0]!r}")
-    if not (torque_nm[0] <= 0.0 <= torque_nm[-1]):
+    if not (torque_nm[0] < 0.0 < torque_nm[-1]):
+        missing = "generating (torque < 0)" if torque_nm[0] >= 0.0 else "motoring (torque > 0)"
         raise TwinInputError(
-            f"{source}: the torque grid must span generating to motoring (include 0 N m), "
-            f"spans {torque_nm[0]!r}..{torque_nm[-1]!r}"
+            f"{source}: missing quadrant: no {missing} torques; the torque grid spans "
+            f"{torque_nm[0]!r}..{torque_nm[-1]!r} N m and must reach both sides of 0"
         )
     if np.any(loss_w < 0.0):
         raise TwinInputError(f"{source}: negative loss_w value (min {loss_w.min()!r} W); losses must be >= 0")
@@ -337,6 +338,51 @@ def _scalar_bracket(grid: list[float], x: float) -> int:
         else:
             hi = mid - 1
     return lo
+
+
+def _grid_axes(data: np.ndarray, line_of: list[int], src: str) -> tuple[np.ndarray, np.ndarray]:
+    """The speed and torque axes of a map file's rows (speed, torque, loss) in file order, checked: rows by
+    speed, then torque; the same torques at every speed; both quadrants. Errors name the file and the line."""
+    n = data.shape[0]
+    if n == 0:
+        raise TwinInputError(f"{src}: no grid rows after the header")
+    s, t = data[:, 0], data[:, 1]
+    back = np.flatnonzero(s[1:] < s[:-1])
+    if back.size:
+        k = int(back[0]) + 1
+        raise TwinInputError(f"{src}: line {line_of[k]}: speed {float(s[k])!r} rad/s after {float(s[k - 1])!r} rad/s: the speed "
+                             "axis must increase (rows ordered by speed, then torque)")
+    starts = np.concatenate([[0], np.flatnonzero(s[1:] != s[:-1]) + 1])
+    same = np.ones(n, dtype=bool)
+    same[starts] = False  # rows that continue the speed of the row before
+    bad = np.flatnonzero(same[1:] & (t[1:] <= t[:-1])) + 1
+    if bad.size:
+        k = int(bad[0])
+        what = ("duplicate row" if t[k] == t[k - 1] else
+                f"torque {float(t[k])!r} N m after {float(t[k - 1])!r} N m: the torque axis must increase within each speed;")
+        raise TwinInputError(f"{src}: line {line_of[k]}: {what} at speed {float(s[k])!r} rad/s, torque {float(t[k])!r} N m")
+    speeds = s[starts]
+    ends = np.append(starts[1:], n)
+    torques = t[starts[0]:ends[0]]
+    for a, b in zip(starts[1:], ends[1:]):
+        row = t[a:b]
+        if row.size == torques.size and np.array_equal(row, torques):
+            continue
+        m = min(row.size, torques.size)
+        diff = np.flatnonzero(row[:m] != torques[:m])
+        j = int(diff[0]) if diff.size else m
+        if j < row.size and j < torques.size:
+            raise TwinInputError(f"{src}: line {line_of[a + j]}: incomplete grid: speed {float(s[a])!r} rad/s has torque "
+                                 f"{float(row[j])!r} N m where speed {float(speeds[0])!r} rad/s has {float(torques[j])!r} N m")
+        if row.size < torques.size:
+            raise TwinInputError(f"{src}: line {line_of[b - 1]}: incomplete grid: no row for speed {float(s[a])!r} rad/s, "
+                                 f"torque {float(torques[j])!r} N m")
+        raise TwinInputError(f"{src}: line {line_of[a + j]}: incomplete grid: speed {float(s[a])!r} rad/s has torque "
+                             f"{float(row[j])!r} N m, which speed {float(speeds[0])!r} rad/s has not")
+    if speeds.size < 2 or torques.size < 2:
+        raise TwinInputError(f"{src}: the grid needs at least 2 speeds and at least 2 torques, got "
+                             f"{speeds.size} x {torques.size}")
+    return speeds, torques
 
 
 @dataclass(frozen=True, eq=False)
@@ -402,9 +448,13 @@ class MotorMap:
 
         Format: lines starting with ``#`` and blank lines are ignored; the first other line is
         the header, which must contain the columns ``speed_rad_s``, ``torque_nm`` and ``loss_w``
-        (any order, extra columns ignored); then one row per grid node, in any order. Together
-        the rows must form a complete rectangular grid with each (speed, torque) pair exactly
-        once, at least 2 speeds and 2 torques, speeds starting at 0 and torques spanning zero.
+        (any order, extra columns ignored); then one row per grid node, ordered by speed and,
+        within one speed, by torque (as :meth:`to_csv` writes them), so that both axes can be read
+        off the file and checked as they go. Together the rows must form a complete rectangular
+        grid: every speed has the same torques, each node once; at least 2 speeds and 2 torques;
+        speeds from 0 and torques on both sides of 0 (the generating and the motoring quadrant).
+        A loss below 0 would be an efficiency above 1 and is refused. The file and its grid are
+        held to ``twin.limits.MAX_MAP_FILE_BYTES`` and ``MAX_MAP_NODES``.
 
         Args:
             path: CSV file.
@@ -413,12 +463,24 @@ class MotorMap:
             The map, with ``source`` set to the path.
 
         Raises:
-            TwinInputError: One-line message naming the file and the problem: file not found or
-                unreadable, no header, missing column, wrong field count, non-numeric or
-                non-finite value, negative loss, duplicate/incomplete/irregular grid, too few
+            TwinInputError: One-line message naming the file and the line or cell: file not found,
+                unreadable or over the size limits, no header, missing column, wrong field count,
+                non-numeric or non-finite value, negative loss (efficiency outside (0, 1]), an axis
+                that does not increase, a duplicate or missing node, a missing quadrant, too few
                 grid points.
         """
+        from twin.limits import MAX_MAP_FILE_BYTES, MAX_MAP_NODES
+
         src = str(path)
+        try:
+            size = Path(path).stat().st_size
+        except FileNotFoundError:
+            raise TwinInputError(f"{src}: motor map file not found") from None
+        except OSError as exc:
+            raise TwinInputError(f"{src}: cannot read motor map file ({exc})") from None
+        if size > MAX_MAP_FILE_BYTES:
+            raise TwinInputError(f"{src}: motor map file of {size} bytes, more than the limit of "
+                                 f"{MAX_MAP_FILE_BYTES} (twin.limits.MAX_MAP_FILE_BYTES)")
         try:
             text = Path(path).read_text(encoding="utf-8")
         except FileNotFoundError:
@@ -429,6 +491,7 @@ class MotorMap:
         header: list[str] | None = None
         cols: list[int] = []
         rows: list[tuple[float, float, float]] = []
+        line_of: list[int] = []
         for line_no, raw in enumerate(text.splitlines(), start=1):
             line = raw.strip()
             if not line or line.startswith("#"):
@@ -444,6 +507,9 @@ class MotorMap:
                     )
                 cols = [header.index(c) for c in _MAP_COLUMNS]
                 continue
+            if len(rows) >= MAX_MAP_NODES:
+                raise TwinInputError(f"{src}: line {line_no}: more than {MAX_MAP_NODES} grid nodes, the limit "
+                                     "(twin.limits.MAX_MAP_NODES)")
             if len(fields) != len(header):
                 raise TwinInputError(f"{src}: line {line_no}: expected {len(header)} fields, got {len(fields)}")
             values = []
@@ -460,35 +526,19 @@ class MotorMap:
                     )
                 values.append(value)
             if values[2] < 0.0:
-                raise TwinInputError(f"{src}: line {line_no}: negative loss_w {values[2]!r} W; losses must be >= 0")
+                p_w = values[0] * values[1]
+                eta = (f"an efficiency of {p_w / (p_w + values[2]):.4g}" if p_w > 0.0 and p_w + values[2] > 0.0
+                       else "an efficiency above 1" if p_w != 0.0 else "power out of nothing")
+                raise TwinInputError(
+                    f"{src}: line {line_no}: speed {values[0]!r} rad/s, torque {values[1]!r} N m: negative loss_w "
+                    f"{values[2]!r} W ({eta}, outside (0, 1]); losses must be >= 0")
             rows.append((values[0], values[1], values[2]))
+            line_of.append(line_no)
         if header is None:
             raise TwinInputError(f"{src}: no header line; expected {','.join(_MAP_COLUMNS)}")
-
         data = np.array(rows, dtype=float).reshape(-1, 3)
-        speeds = np.unique(data[:, 0])
-        torques = np.unique(data[:, 1])
-        if speeds.size < 2 or torques.size < 2:
-            raise TwinInputError(
-                f"{src}: the grid needs at least 2 speeds and at least 2 torques, got {speeds.size} x {torques.size}"
-            )
-        i = np.searchsorted(speeds, data[:, 0])
-        j = np.searchsorted(torques, data[:, 1])
-        counts = np.zeros((speeds.size, torques.size), dtype=int)
-        np.add.at(counts, (i, j), 1)
-        if np.any(counts > 1):
-            k = int(np.argmax(counts.ravel() > 1))
-            s_dup, t_dup = speeds[k // torques.size], torques[k % torques.size]
-            raise TwinInputError(f"{src}: irregular grid: duplicate row for speed {s_dup!r}, torque {t_dup!r}")
-        if np.any(counts == 0):
-            k = int(np.argmax(counts.ravel() == 0))
-            s_gap, t_gap = speeds[k // torques.size], torques[k % torques.size]
-            raise TwinInputError(
-                f"{src}: incomplete grid: {data.shape[0]} rows for {speeds.size} speeds x "
-                f"{torques.size} torques; no row for speed {s_gap!r}, torque {t_gap!r}"
-            )
-        loss = np.empty((speeds.size, torques.size))
-        loss[i, j] = data[:, 2]
+        speeds, torques = _grid_axes(data, line_of, src)
+        loss = data[:, 2].reshape(speeds.size, torques.size)
         return cls(speeds, torques, loss, source=src)
 
     def to_csv(self, path: str | os.PathLike[str], comment: str = "") -> None:

@@ -31,7 +31,7 @@ from twin.studies import DEFAULT_SCENE, check_model, new_figure, rows_to_csv, ru
 
 OUTPUT_FILES = ("sweep.csv", "sweep.json", "sweep.png")
 CSV_COLUMNS = ("cycle", "fr", "consumption_wh_per_km", "feasible", "infeasible_s", "energy_battery_net_wh",
-               "soc_end", "distance_km", "distance_deficit_m")
+               "soc_end", "distance_km", "distance_deficit_m", "energy_battery_terminal_net_wh")
 
 
 def point_from_summary(summary: dict[str, Any], fr: float) -> dict[str, Any]:
@@ -46,6 +46,7 @@ def point_from_summary(summary: dict[str, Any], fr: float) -> dict[str, Any]:
         "soc_end": float(summary["soc_end"]),
         "distance_km": float(summary["distance_km"]),
         "distance_deficit_m": float(summary.get("trace", {}).get("distance_deficit_m", 0.0)),
+        "energy_battery_terminal_net_wh": float(summary["energy_battery_terminal_net_wh"]),
     }
 
 
@@ -225,3 +226,82 @@ def format_text(result: dict[str, Any]) -> str:
                      f"{100 * p['soc_end']:.2f}", f"{p['infeasible_s']:.0f}")
             lines.append("  " + "  ".join(x.rjust(len(h)) for x, h in zip(cells, head)))
     return "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------------------------- over motor maps
+
+
+def run_sweep_maps(params_by_map: dict[str, VehicleParams], cycles: Sequence[Cycle], final_ratios: Sequence[float],
+                   model: str = "backward", gear_strategy: str | None = None, scene: str = DEFAULT_SCENE,
+                   executor: Any = None) -> dict[str, Any]:
+    """`run_sweep` once per motor map (`twin.studies.maps`), and the saving of 3.54 over 4.3 as a band across
+    the measured maps when both ratios are in `final_ratios`.
+
+    Returns:
+        ``{"model", "final_ratios", "maps": {name: {"map_file", "cycles": ...}}, "band": dict | None}``.
+    """
+    from twin.config import load_study_figures
+    from twin.studies import maps
+
+    per = {n: run_sweep(p, cycles, final_ratios, model, gear_strategy, scene, executor)
+           for n, p in params_by_map.items()}
+    energies = maps.energies_from_sweeps(per)
+    first = next(iter(params_by_map.values()))
+    return {"model": model, "final_ratios": [float(x) for x in final_ratios],
+            "maps": {n: {"map_file": str(params_by_map[n].motor_map_path), "cycles": r["cycles"]}
+                     for n, r in per.items()},
+            "band": maps.band(energies, load_study_figures(first)) if energies else None}
+
+
+def csv_rows_maps(result: dict[str, Any]) -> list[dict[str, Any]]:
+    """One row per (map, cycle, ratio)."""
+    return [{"map": m, **row} for m, r in result["maps"].items() for row in csv_rows(r)]
+
+
+def figure_maps(result: dict[str, Any], marks: Sequence[float] = (4.3, 3.54)):  # noqa: ANN201
+    """Consumption against final ratio, one panel per cycle, one line per motor map."""
+    from twin.plots import label
+
+    names = list(result["maps"])
+    cycles = list(result["maps"][names[0]]["cycles"])
+    fig, axes = new_figure(nrows=len(cycles), height_in=2.6)
+    for ax, c in zip(axes, cycles):
+        for k, n in enumerate(names):
+            pts = result["maps"][n]["cycles"][c]["points"]
+            ax.plot([p["fr"] for p in pts], [p["consumption_wh_per_km"] for p in pts], "o-", ms=3, lw=1.0,
+                    color=f"C{k}", label=n)
+        for x in marks:
+            ax.axvline(x, color="0.5", lw=0.6, ls="--")
+        ax.set_title(f"{c} ({result['model']} model)", fontsize=9)
+        ax.set_ylabel(label("Net battery consumption", "Wh/km"))
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel(label("Final ratio", "-"))
+    axes[0].legend(fontsize=8, loc="best")
+    return fig
+
+
+def write_outputs_maps(out_dir: str | Path, result: dict[str, Any]) -> list[Path]:
+    """sweep.csv (a 'map' column first), sweep.json, sweep.png (one panel per cycle, one line per map)."""
+    from twin.io import save_figure, to_json, write_text
+
+    d = Path(out_dir)
+    d.mkdir(parents=True, exist_ok=True)
+    write_text(d / "sweep.csv", rows_to_csv(csv_rows_maps(result), ("map", *CSV_COLUMNS)))
+    write_text(d / "sweep.json", to_json(result) + "\n")
+    save_figure(figure_maps(result), str(d / "sweep.png"))
+    return [d / n for n in OUTPUT_FILES]
+
+
+def format_text_maps(result: dict[str, Any]) -> str:
+    """Each map's table, then the band."""
+    from twin.studies import maps
+
+    parts = []
+    for n, r in result["maps"].items():
+        parts.append(f"== motor map {n} ({r['map_file']})")
+        parts.append(format_text(r))
+    if result["band"] is not None:
+        parts.append(maps.format_band(result["band"]))
+    else:
+        parts.append("(no band: the ratios do not include both 4.3 and 3.54)")
+    return "\n".join(parts)
