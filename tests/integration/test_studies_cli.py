@@ -96,7 +96,7 @@ def test_steady_topspeed_range_json(capsys):
 
 def test_report_html(capsys, tmp_path):
     path = tmp_path / "report.html"
-    code, out, _ = run_cli(capsys, "report", "--out", str(path), "--profiles", "10")
+    code, out, _ = run_cli(capsys, "report", "--out", str(path), "--profiles", "10", "--json")
     assert code == 0 and path.is_file()
     page = path.read_text(encoding="utf-8")
     for fig in ("fig7", "fig8", "fig10", "fig11", "fig12", "fig13", "fig14", "fig15"):
@@ -108,6 +108,11 @@ def test_report_html(capsys, tmp_path):
     assert "Where the twin differs" in page
     # issue 13: the study's published WLTCs beside the one GTR 15 Annex 1 assigns, and where it still falls short
     assert "The cycles a test lab would drive" in page and "wltc3a-dsc0.521" in page and "§2.3.2" in page
+    # issue 20: the study's answer as a band over the measured motor maps (default --maps all), from its numbers
+    assert "The study's answer as a band over measured motor maps" in page
+    for c, label in (("nedc", "NEDC"), ("wltc1", "WLTC-1"), ("wltc2", "WLTC-2"), ("wltc3b", "WLTC-3b")):
+        lo = min((v, m) for m, v in json.loads(out)["map_band"]["cycles"][c]["saving_pct"].items() if m != "loss-model")
+        assert f"<tr><td>{label}</td>" in page and f"{lo[0]:+.2f} % ({lo[1]})" in page
     before = path.read_bytes()
     code, _, err = run_cli(capsys, "report", "--out", str(path), "--profiles", "2")
     assert code == 2 and "exists" in err and len(err.strip().splitlines()) == 1 and path.read_bytes() == before

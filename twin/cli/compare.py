@@ -16,7 +16,15 @@ def cmd_compare(args: argparse.Namespace) -> int:
     scene = check_scene(args.scene)
     params = load_params_for(args, args.scene)
     cycle = wltc.cycle_from_args(args, params)
+    by_map = None
+    if args.maps is not None:
+        from twin.studies import maps
+
+        by_map = maps.params_per_map(params, maps.parse_maps(args.maps))
     out = check_outputs(args.out, compare.OUTPUT_FILES, args.force)
+    if by_map is not None:
+        res = compare.run_compare_maps(by_map, cycle, scene, args.gears)
+        return emit(args, res, compare.format_text_maps(res), out, lambda d: compare.write_outputs_maps(res, d))
     res = compare.run_compare(params, cycle, scene, args.gears)
     public = {k: v for k, v in res.items() if k != "series"}
     return emit(args, public, compare.format_text(res), out, lambda d: compare.write_outputs(res, d))
@@ -36,6 +44,10 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--scene", default="dyno", help="MJCF scene: a shipped one by name (dyno, road) or a "
                    "path (default dyno)")
     p.add_argument("--gears", metavar="STRATEGY", default=None, help="gear strategy (default: the parameter file's)")
+    p.add_argument("--maps", metavar="NAMES", default=None,
+                   help="compare on several motor maps: 'all' or a comma list of loss-model, mc_ac25, mc_ac30, mc_ac83 "
+                        "(models/van/maps/README.md); compare.csv then has one row per map (default: the parameter "
+                        "file's map)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--out", metavar="DIR", help=f"write {', '.join(OUTPUT_FILES)} here")
     p.add_argument("--force", action="store_true", help="replace an existing output folder")

@@ -209,9 +209,11 @@ def cmd_report(args: argparse.Namespace) -> int:
     if args.fr_spec is not None:
         raise TwinInputError("twin report compares the study's ratios 4.3 and 3.54; --fr does not apply "
                              "(use --set for other parameters)")
+    by_map = _maps(args, params) if args.maps != "none" else None
     target = claim_output(args.out, flag="--out", folder=False, force=args.force)
     path = target.path
-    page, numbers = study.build_report(params, profiles=args.profiles, seed=args.seed, gear_strategy=args.gears)
+    page, numbers = study.build_report(params, profiles=args.profiles, seed=args.seed, gear_strategy=args.gears,
+                                       maps=by_map)
     study.write_report(str(path), page)
     target.commit()
     if args.json:
@@ -341,4 +343,9 @@ def register(subparsers: Any) -> None:
                    help="grade profiles for Fig. 12 (default 80)")
     p.add_argument("--seed", type=int_at_least(0, "--seed"), default=1, help="seed of the grade profiles")
     p.add_argument("--gears", metavar="STRATEGY", default=None, help="gear strategy (default: the parameter file's)")
+    p.add_argument("--maps", metavar="NAMES", default="all",
+                   help="motor maps of the band section (the saving of 3.54 over 4.3 on NEDC, WLTC-1, WLTC-2 and "
+                        "WLTC-3b per map, lowest and highest over the measured ones): 'all' (default), a comma list of "
+                        "loss-model, mc_ac25, mc_ac30, mc_ac83, or 'none' to leave the section out; the other "
+                        "figures use the parameter file's map")
     p.set_defaults(func=cmd_report)

@@ -288,15 +288,15 @@ def _validate_grid(speed_rad_s: np.ndarray, torque_nm: np.ndarray, loss_w: np.nd
     if np.any(np.diff(speed_rad_s) <= 0.0) or np.any(np.diff(torque_nm) <= 0.0):
         raise TwinInputError(f"{source}: speed_rad_s and torque_nm grids must be strictly increasing")
     if speed_rad_s[0] != 0.0:
-        raise TwinInputError(f"{source}: the speed grid must start at 0 rad/s, starts at {speed_rad_s[0]!r}")
+        raise TwinInputError(f"{source}: the speed grid must start at 0 rad/s, starts at {float(speed_rad_s[0])!r}")
     if not (torque_nm[0] < 0.0 < torque_nm[-1]):
         missing = "generating (torque < 0)" if torque_nm[0] >= 0.0 else "motoring (torque > 0)"
         raise TwinInputError(
             f"{source}: missing quadrant: no {missing} torques; the torque grid spans "
-            f"{torque_nm[0]!r}..{torque_nm[-1]!r} N m and must reach both sides of 0"
+            f"{float(torque_nm[0])!r}..{float(torque_nm[-1])!r} N m and must reach both sides of 0"
         )
     if np.any(loss_w < 0.0):
-        raise TwinInputError(f"{source}: negative loss_w value (min {loss_w.min()!r} W); losses must be >= 0")
+        raise TwinInputError(f"{source}: negative loss_w value (min {float(loss_w.min())!r} W); losses must be >= 0")
 
 
 def _uniform_step(grid: np.ndarray) -> float | None:

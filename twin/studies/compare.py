@@ -173,3 +173,61 @@ def write_outputs(res: dict[str, Any], out_dir: Path) -> list[Path]:
     write_text(out_dir / "compare.csv", buf.getvalue())
     save_figure(figure(res), str(out_dir / "compare.png"))
     return [out_dir / n for n in OUTPUT_FILES]
+
+
+# ----------------------------------------------------------------------------------------------- over motor maps
+
+
+def run_compare_maps(params_by_map: dict[str, VehicleParams], cycle: Cycle, scene: str | Path = "scenes/dyno.xml",
+                     gear_strategy: str | None = None) -> dict[str, Any]:
+    """`run_compare` once per motor map (`twin.studies.maps`); the series are left out."""
+    per = {}
+    for name, p in params_by_map.items():
+        res = run_compare(p, cycle, scene, gear_strategy)
+        per[name] = {"map_file": str(p.motor_map_path), **{k: v for k, v in res.items() if k != "series"}}
+    first = next(iter(per.values()))
+    return {"cycle": cycle.name, "final_ratio": first["final_ratio"], "maps": per}
+
+
+MAP_COLUMNS = ("map", "backward_wh", "forward_wh", "difference_wh", "difference_pct", *ROWS)
+
+
+def map_rows(res: dict[str, Any]) -> list[dict[str, Any]]:
+    """One row per map: both models' net battery energy, their difference and its attribution."""
+    return [{"map": n, "backward_wh": r["backward"]["energy_battery_net_wh"],
+             "forward_wh": r["forward"]["energy_battery_net_wh"], "difference_wh": r["difference_wh"],
+             "difference_pct": r["difference_pct"], **{a["cause"]: a["energy_wh"] for a in r["attribution"]}}
+            for n, r in res["maps"].items()]
+
+
+def format_text_maps(res: dict[str, Any]) -> str:
+    """Each map's attribution table, then one line per map."""
+    lines = []
+    for n, r in res["maps"].items():
+        lines += [f"== motor map {n} ({r['map_file']})", format_text(r)]
+    lines.append(f"{res['cycle']}, final ratio {res['final_ratio']:g}: forward - backward net battery energy per map")
+    for row in map_rows(res):
+        lines.append(f"  {row['map']:<12} backward {row['backward_wh']:9.1f} Wh  forward {row['forward_wh']:9.1f} Wh  "
+                     f"difference {row['difference_wh']:+8.1f} Wh ({row['difference_pct']:+.2f} %)")
+    return "\n".join(lines)
+
+
+def write_outputs_maps(res: dict[str, Any], out_dir: Path) -> list[Path]:
+    """compare.json (every map), compare.csv (one row per map) and compare.png (the difference per map)."""
+    from twin.io import save_figure, to_json, write_text
+    from twin.plots import label
+    from twin.studies import new_figure, rows_to_csv
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_text(out_dir / "compare.json", to_json(res) + "\n")
+    rows = map_rows(res)
+    write_text(out_dir / "compare.csv", rows_to_csv(rows, MAP_COLUMNS))
+    fig, (ax,) = new_figure(width_in=7.0, height_in=3.6)
+    bars = ax.bar([r["map"] for r in rows], [r["difference_pct"] for r in rows], color="tab:blue")
+    ax.bar_label(bars, fmt="%+.2f", fontsize=8)
+    ax.axhline(0.0, color="0.3", lw=0.6)
+    ax.set_ylabel(label("Forward - backward", "%"))
+    ax.set_title(f"{res['cycle']}, final ratio {res['final_ratio']:g}: net battery energy, forward against backward")
+    ax.grid(alpha=0.3, axis="y")
+    save_figure(fig, str(out_dir / "compare.png"))
+    return [out_dir / n for n in OUTPUT_FILES]

@@ -22,6 +22,7 @@ from twin.backward import run_backward
 from twin.config import StudyFigures, VehicleParams, load_study_figures
 from twin.cycles import load_cycle
 from twin.studies import grades, lab_cycles, range_test, steady, sweep, topspeed
+from twin.studies.maps import saving_pct
 from twin.units import J_TO_WH
 
 CYCLES = ("nedc", "wltc2", "wltc3b")
@@ -78,11 +79,9 @@ def cycle_pairs(params: VehicleParams, gear_strategy: str | None = None) -> dict
         out[name] = {"ratios": per, "distance_km": cyc.distance_m / 1000.0, "both_follow_s": float(dt[both].sum()),
                      "duration_s": cyc.duration_s,
                      "saving_wh": a["energy_terminal_wh"] - b["energy_terminal_wh"],
-                     "saving_pct": 100.0 * (a["energy_terminal_wh"] - b["energy_terminal_wh"])
-                     / b["energy_terminal_wh"],
+                     "saving_pct": saving_pct(a["energy_terminal_wh"], b["energy_terminal_wh"]),
                      "saving_both_follow_wh": a["energy_both_follow_wh"] - b["energy_both_follow_wh"],
-                     "saving_both_follow_pct": 100.0 * (a["energy_both_follow_wh"] - b["energy_both_follow_wh"])
-                     / b["energy_both_follow_wh"]}
+                     "saving_both_follow_pct": saving_pct(a["energy_both_follow_wh"], b["energy_both_follow_wh"])}
     return out
 
 
@@ -381,9 +380,39 @@ def _study_fit_html(sf: dict[str, Any], pairs: dict[str, Any], paper: StudyFigur
               "models/van/study_fit.yaml</code> prints the table.</p>")
 
 
+BAND_CYCLES = ("nedc", "wltc1", "wltc2", "wltc3b")
+BAND_LABEL = {"nedc": "NEDC", "wltc1": "WLTC-1", "wltc2": "WLTC-2", "wltc3b": "WLTC-3b"}
+
+
+def map_band(params_by_map: dict[str, VehicleParams], gear_strategy: str | None = None) -> dict[str, Any]:
+    """The saving of 3.54 over 4.3 on NEDC, WLTC-1, WLTC-2 and WLTC-3b for each motor map, and its band across
+    the measured maps (`twin.studies.maps.band`), from the backward model."""
+    res = sweep.run_sweep_maps(params_by_map, [load_cycle(c) for c in BAND_CYCLES], RATIOS, gear_strategy=gear_strategy)
+    return res["band"]
+
+
+def _band_html(b: dict[str, Any]) -> str:
+    from twin.studies import maps
+
+    head, rows = maps.band_rows(b, BAND_LABEL)
+    files = ", ".join(f"<code>{html.escape(n)}</code>" for n in b["measured"])
+    return ("<h2>The study's answer as a band over measured motor maps</h2>"
+            f"<p>The study gives no loss map for its motor, and the sign of the answer depends on the map's shape. "
+            f"The saving of 3.54 over 4.3 ({html.escape(b['basis'])}) with each shipped map: the twin's "
+            f"<code>{maps.LOSS_MODEL}</code> map and the measured induction motor/inverter maps {files}, each scaled "
+            "to the van by one rule (peak torque and peak power onto the van's; "
+            "<code>models/van/maps/README.md</code>). Backward model, Table 1 van otherwise.</p><ul>"
+            + "".join(f"<li>{_inline(x)}</li>" for x in maps.band_text(b, BAND_LABEL)) + "</ul>"
+            + _table(head, rows)
+            + "<p><code>twin sweep --maps all --fr 4.3,3.54 --cycle nedc,wltc1,wltc2,wltc3b</code> prints the "
+              "same table (add <code>--model forward</code> for the forward model).</p>")
+
+
 def build_report(params: VehicleParams, profiles: int = 80, seed: int = 1, gear_strategy: str | None = None,
-                 sweep_ratios: Sequence[float] | None = None) -> tuple[str, dict[str, Any]]:
-    """Run every study and lay out the page.
+                 sweep_ratios: Sequence[float] | None = None,
+                 maps: dict[str, VehicleParams] | None = None) -> tuple[str, dict[str, Any]]:
+    """Run every study and lay out the page; with `maps` (one parameter set per motor map,
+    `twin.studies.maps.params_per_map`) also the saving of 3.54 over 4.3 as a band across them.
 
     Returns:
         (HTML text, the numbers shown, as a JSON-friendly dict).
@@ -485,6 +514,10 @@ def build_report(params: VehicleParams, profiles: int = 80, seed: int = 1, gear_
                [[r["fr"], r["range_km"], r["repetitions_completed"], r["usable_energy_wh"] / 1000.0,
                  r["consumption_wh_per_km"], r["end_reason"]] for r in rng["results"]]))
 
+    band = map_band(maps, gear_strategy) if maps else None
+    if band is not None:
+        add(_band_html(band))
+
     sf = study_fit(params, gear_strategy)
     add(_study_fit_html(sf, pairs, paper))
 
@@ -536,6 +569,7 @@ energy (cells) in Fig. 7 and 12, at the pack terminals (what a meter reads) in F
                                                                              "saving_both_follow_wh",
                                                                              "saving_both_follow_pct")}
                                          for c in CYCLES}},
+               "map_band": band,
                "figures": list(FIGURE_IDS),
                "lab_cycles": {"assigned": lab["assigned"], "rows": lab["rows"], "why": lab_cycles.why_text(lab)}}
     return page, numbers

@@ -193,8 +193,8 @@ def read_source(path: str | Path) -> Source:
         bad = np.flatnonzero(np.diff(axis) <= 0.0)
         if bad.size:
             k = int(bad[0])
-            raise SourceError(f"{path}: {name} entry {k + 2} ({axis[k + 1]:g} {unit}) does not increase on entry "
-                              f"{k + 1} ({axis[k]:g} {unit})")
+            raise SourceError(f"{path}: {name} entry {k + 2} ({axis[k + 1]:.4g} {unit}) does not increase on entry "
+                              f"{k + 1} ({axis[k]:.4g} {unit})")
     if eff.shape != (speed.size, torque.size):
         raise SourceError(f"{path}: mc_eff_map is {eff.shape[0]} x {eff.shape[1]}, the axes need "
                           f"{speed.size} x {torque.size} (speeds x torques)")
@@ -211,7 +211,7 @@ def read_source(path: str | Path) -> Source:
         i, j = bad[0]
         s, t = speed[pos_s][i], torque[pos_t][j]
         raise SourceError(f"{path}: mc_eff_map at speed {s:.4g} rad/s, torque {t:g} N m: efficiency "
-                          f"{used[i, j]!r} is outside (0, 1]")
+                          f"{float(used[i, j])!r} is outside (0, 1]")
     if np.any(t_max <= 0.0):
         k = int(np.argmax(t_max <= 0.0))
         raise SourceError(f"{path}: mc_max_trq entry {k + 1}: {t_max[k]:g} N m, must be > 0")
