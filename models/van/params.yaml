@@ -43,7 +43,8 @@ motor:
   speed_limit_taper_fraction: 0.02   # chosen: above max_speed_rad_s the torque falls to 0 over 2 % of it
   loss_source: map                # map: read map_file | model: loss_model on map_grid, in memory (calibration)
   map_file: motor_map.csv         # loss map, speed x torque, both quadrants (relative to this file), generated
-                                  # from loss_model on map_grid by make_motor_map.py
+                                  # from loss_model on map_grid by make_motor_map.py; measured alternatives:
+                                  # maps/mc_ac25.csv, maps/mc_ac30.csv, maps/mc_ac83.csv (maps/README.md)
   map_grid:                       # chosen: covers the envelope (386 rad/s, +-137.5 N m) with a small margin
     speed_max_rad_s: 400.0        # speeds 0..400 rad/s ...
     speed_points: 41              # ... in 10 rad/s steps

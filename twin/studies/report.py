@@ -387,14 +387,19 @@ BAND_LABEL = {"nedc": "NEDC", "wltc1": "WLTC-1", "wltc2": "WLTC-2", "wltc3b": "W
 def map_band(params_by_map: dict[str, VehicleParams], gear_strategy: str | None = None) -> dict[str, Any]:
     """The saving of 3.54 over 4.3 on NEDC, WLTC-1, WLTC-2 and WLTC-3b for each motor map, and its band across
     the measured maps (`twin.studies.maps.band`), from the backward model."""
+    from twin.components import motor_loss_map
+
     res = sweep.run_sweep_maps(params_by_map, [load_cycle(c) for c in BAND_CYCLES], RATIOS, gear_strategy=gear_strategy)
-    return res["band"]
+    first = next(iter(params_by_map.values()))
+    return {**res["band"], "max_speed_rad_s": first.motor.max_speed_rad_s,
+            "grid_top_speed_rad_s": {n: float(motor_loss_map(p).speed_rad_s[-1]) for n, p in params_by_map.items()}}
 
 
 def _band_html(b: dict[str, Any]) -> str:
     from twin.studies import maps
 
     head, rows = maps.band_rows(b, BAND_LABEL)
+    short = {n: v for n, v in b["grid_top_speed_rad_s"].items() if v < b["max_speed_rad_s"]}
     files = ", ".join(f"<code>{html.escape(n)}</code>" for n in b["measured"])
     return ("<h2>The study's answer as a band over measured motor maps</h2>"
             f"<p>The study gives no loss map for its motor, and the sign of the answer depends on the map's shape. "
@@ -404,6 +409,12 @@ def _band_html(b: dict[str, Any]) -> str:
             "<code>models/van/maps/README.md</code>). Backward model, Table 1 van otherwise.</p><ul>"
             + "".join(f"<li>{_inline(x)}</li>" for x in maps.band_text(b, BAND_LABEL)) + "</ul>"
             + _table(head, rows)
+            + (f"<p>Maps whose grid ends below the van's maximum motor speed ({b['max_speed_rad_s']:g} rad/s), "
+               "where the twin holds the loss of the top row: " + ", ".join(
+                   f"<code>{html.escape(n)}</code> ({v:.0f} rad/s)" for n, v in short.items())
+               + "; their figures at high motor speed (the 4.3 axle in 5th gear) rest on that extrapolation.</p>" if short else "")
+            + "<p>Of the measured maps only MC_AC83 is a lab test (Virginia Tech, 1997); MC_AC25 and MC_AC30 are "
+              "the makers' published data. None is the study's motor.</p>"
             + "<p><code>twin sweep --maps all --fr 4.3,3.54 --cycle nedc,wltc1,wltc2,wltc3b</code> prints the "
               "same table (add <code>--model forward</code> for the forward model).</p>")
 
