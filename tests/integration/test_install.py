@@ -25,6 +25,8 @@ def installed(tmp_path_factory, root) -> Path:  # noqa: ANN001
                  "twin/_data/models/van/study_targets.yaml", "twin/_data/models/van/study_fit.yaml",
                  "twin/_data/models/van/examples/measured_nedc.csv", "twin/backward/model.py",
                  "twin/forward/model.py", "twin/_data/models/van/motor_map.csv",
+                 "twin/_data/models/van/maps/mc_ac25.csv", "twin/_data/models/van/maps/MC_AC25.m",
+                 "twin/_data/models/van/maps/ADVISOR-license.txt",
                  "twin/_data/models/van/van.xml", "twin/_data/scenes/dyno.xml", "twin/_data/scenes/road.xml",
                  "twin/_data/scenes/common/visual.xml", "twin/data/cycles/nedc.csv", "controllers/pi_driver.py"):
         assert must in names, f"{must} is missing from the wheel"
