@@ -6,7 +6,8 @@ by the studies live here too: ratio lists, statistics, CSV text and matplotlib f
 lazily, so importing the studies costs no matplotlib).
 
 Modules: `sweep` (Fig. 7), `grades` (Sec. 7.1-7.2, Fig. 11-12), `steady` (Fig. 13, 15), `topspeed`
-(Fig. 8, eq. 8), `range_test` (SAE J1634 single-cycle test), `report` (one HTML page of all).
+(Fig. 8, eq. 8), `range_test` (SAE J1634 single-cycle test), `report` (one HTML page of all), `maps` (the
+shipped motor maps by name, and the saving of 3.54 over 4.3 as a band across them).
 """
 
 from __future__ import annotations
