@@ -23,7 +23,8 @@ def run_cli(capsys, *argv):  # noqa: ANN001, ANN201
     return code, out, err
 
 
-def _grid(speeds=(0.0, 100.0, 400.0), torques=(-140.0, 0.0, 140.0), loss=lambda s, t: 100.0 + s + abs(t)):  # noqa: ANN001, ANN202
+def _grid(speeds=(0.0, 100.0, 400.0), torques=(-140.0, 0.0, 140.0),  # noqa: ANN001, ANN202
+          loss=lambda s, t: 100.0 + s + abs(t)):
     return [f"{s!r},{t!r},{loss(s, t)!r}" for s in speeds for t in torques]
 
 

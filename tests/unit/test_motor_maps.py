@@ -125,7 +125,8 @@ BAD_SOURCES = {
     "NaN": (lambda x: x.replace(_ROW2, "0.72\tNaN\t0.755"), "mc_eff_map row 2, column 2: 'NaN' is not finite"),
     "speed axis back": (lambda x: x.replace("[0 1500 3000 4500", "[0 3000 1500 4500"),
                         "mc_map_spd entry 3 (157.1 rad/s) does not increase on entry 2 (314.2 rad/s)"),
-    "table too small": (lambda x: x.replace("0.72\t0.826\t0.836\t0.845\t0.855\t0.886\t0.899\t0.885\t0.9\t0.897", "0.72"),
+    "table too small": (lambda x: x.replace("0.72\t0.826\t0.836\t0.845\t0.855\t0.886\t0.899\t0.885\t0.9\t0.897",
+                                            "0.72"),
                         "row 6 has"),
 }
 
@@ -232,4 +233,5 @@ def test_sweep_over_maps_gives_the_band_of_its_own_points(van_params):
         assert band["loss_model_pct"] == pct["loss-model"]
     assert res["band"]["cycles"]["nedc"]["study_pct"] == 2.81
     # the maps really differ: the band has width
-    assert res["band"]["cycles"]["nedc"]["high"]["saving_pct"] - res["band"]["cycles"]["nedc"]["low"]["saving_pct"] > 0.5
+    nedc = res["band"]["cycles"]["nedc"]
+    assert nedc["high"]["saving_pct"] - nedc["low"]["saving_pct"] > 0.5

@@ -342,43 +342,44 @@ def _scalar_bracket(grid: list[float], x: float) -> int:
 
 def _grid_axes(data: np.ndarray, line_of: list[int], src: str) -> tuple[np.ndarray, np.ndarray]:
     """The speed and torque axes of a map file's rows (speed, torque, loss) in file order, checked: rows by
-    speed, then torque; the same torques at every speed; both quadrants. Errors name the file and the line."""
+    speed, then torque; the same torques at every speed. Errors name the file and the line."""
     n = data.shape[0]
     if n == 0:
         raise TwinInputError(f"{src}: no grid rows after the header")
-    s, t = data[:, 0], data[:, 1]
-    back = np.flatnonzero(s[1:] < s[:-1])
+    s, t = data[:, 0].tolist(), data[:, 1].tolist()  # floats: messages print 10.0, not np.float64(10.0)
+    sa, ta = data[:, 0], data[:, 1]
+    back = np.flatnonzero(sa[1:] < sa[:-1])
     if back.size:
         k = int(back[0]) + 1
-        raise TwinInputError(f"{src}: line {line_of[k]}: speed {float(s[k])!r} rad/s after {float(s[k - 1])!r} rad/s: the speed "
-                             "axis must increase (rows ordered by speed, then torque)")
-    starts = np.concatenate([[0], np.flatnonzero(s[1:] != s[:-1]) + 1])
+        raise TwinInputError(f"{src}: line {line_of[k]}: speed {s[k]!r} rad/s after {s[k - 1]!r} rad/s: the "
+                             "speed axis must increase (rows ordered by speed, then torque)")
+    starts = np.concatenate([[0], np.flatnonzero(sa[1:] != sa[:-1]) + 1])
     same = np.ones(n, dtype=bool)
     same[starts] = False  # rows that continue the speed of the row before
-    bad = np.flatnonzero(same[1:] & (t[1:] <= t[:-1])) + 1
+    bad = np.flatnonzero(same[1:] & (ta[1:] <= ta[:-1])) + 1
     if bad.size:
         k = int(bad[0])
         what = ("duplicate row" if t[k] == t[k - 1] else
-                f"torque {float(t[k])!r} N m after {float(t[k - 1])!r} N m: the torque axis must increase within each speed;")
-        raise TwinInputError(f"{src}: line {line_of[k]}: {what} at speed {float(s[k])!r} rad/s, torque {float(t[k])!r} N m")
-    speeds = s[starts]
+                f"torque {t[k]!r} N m after {t[k - 1]!r} N m: the torque axis must increase within each speed;")
+        raise TwinInputError(f"{src}: line {line_of[k]}: {what} at speed {s[k]!r} rad/s, torque {t[k]!r} N m")
+    speeds = sa[starts]
     ends = np.append(starts[1:], n)
-    torques = t[starts[0]:ends[0]]
-    for a, b in zip(starts[1:], ends[1:]):
+    torques = ta[starts[0]:ends[0]]
+    first = t[:ends[0]]
+    for a, b in zip(starts[1:].tolist(), ends[1:].tolist()):
         row = t[a:b]
-        if row.size == torques.size and np.array_equal(row, torques):
+        if row == first:
             continue
-        m = min(row.size, torques.size)
-        diff = np.flatnonzero(row[:m] != torques[:m])
-        j = int(diff[0]) if diff.size else m
-        if j < row.size and j < torques.size:
-            raise TwinInputError(f"{src}: line {line_of[a + j]}: incomplete grid: speed {float(s[a])!r} rad/s has torque "
-                                 f"{float(row[j])!r} N m where speed {float(speeds[0])!r} rad/s has {float(torques[j])!r} N m")
-        if row.size < torques.size:
-            raise TwinInputError(f"{src}: line {line_of[b - 1]}: incomplete grid: no row for speed {float(s[a])!r} rad/s, "
-                                 f"torque {float(torques[j])!r} N m")
-        raise TwinInputError(f"{src}: line {line_of[a + j]}: incomplete grid: speed {float(s[a])!r} rad/s has torque "
-                             f"{float(row[j])!r} N m, which speed {float(speeds[0])!r} rad/s has not")
+        m = min(len(row), len(first))
+        j = next((k for k in range(m) if row[k] != first[k]), m)
+        if j < m:
+            raise TwinInputError(f"{src}: line {line_of[a + j]}: incomplete grid: speed {s[a]!r} rad/s has torque "
+                                 f"{row[j]!r} N m where speed {s[0]!r} rad/s has {first[j]!r} N m")
+        if len(row) < len(first):
+            raise TwinInputError(f"{src}: line {line_of[b - 1]}: incomplete grid: no row for speed {s[a]!r} rad/s, "
+                                 f"torque {first[j]!r} N m")
+        raise TwinInputError(f"{src}: line {line_of[a + j]}: incomplete grid: speed {s[a]!r} rad/s has torque "
+                             f"{row[j]!r} N m, which speed {s[0]!r} rad/s has not")
     if speeds.size < 2 or torques.size < 2:
         raise TwinInputError(f"{src}: the grid needs at least 2 speeds and at least 2 torques, got "
                              f"{speeds.size} x {torques.size}")

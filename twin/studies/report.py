@@ -412,7 +412,8 @@ def _band_html(b: dict[str, Any]) -> str:
             + (f"<p>Maps whose grid ends below the van's maximum motor speed ({b['max_speed_rad_s']:g} rad/s), "
                "where the twin holds the loss of the top row: " + ", ".join(
                    f"<code>{html.escape(n)}</code> ({v:.0f} rad/s)" for n, v in short.items())
-               + "; their figures at high motor speed (the 4.3 axle in 5th gear) rest on that extrapolation.</p>" if short else "")
+               + "; their figures at high motor speed (the 4.3 axle in 5th gear) rest on that extrapolation.</p>"
+               if short else "")
             + "<p>Of the measured maps only MC_AC83 is a lab test (Virginia Tech, 1997); MC_AC25 and MC_AC30 are "
               "the makers' published data. None is the study's motor.</p>"
             + "<p><code>twin sweep --maps all --fr 4.3,3.54 --cycle nedc,wltc1,wltc2,wltc3b</code> prints the "
