@@ -24,7 +24,7 @@ def test_sweep_json_marks_feasibility_and_optimum(capsys):
         assert [p["fr"] for p in c["points"]] == [3.5, 3.75, 4.0, 4.25, 4.5]
         for p in c["points"]:
             assert set(p) == {"fr", "consumption_wh_per_km", "feasible", "infeasible_s", "energy_battery_net_wh",
-                              "soc_end", "distance_km", "distance_deficit_m"}
+                              "soc_end", "distance_km", "distance_deficit_m", "energy_battery_terminal_net_wh"}
             assert p["feasible"] == (p["infeasible_s"] == 0)
         feas = [p for p in c["points"] if p["feasible"]]
         if feas:
