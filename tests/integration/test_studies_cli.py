@@ -44,7 +44,7 @@ def test_sweep_out_refuses_overwrite_unless_force(capsys, tmp_path):
         assert (out / name).is_file(), name
     header = (out / "sweep.csv").read_text().splitlines()[0]
     assert header == ("cycle,fr,consumption_wh_per_km,feasible,infeasible_s,energy_battery_net_wh,soc_end,"
-                      "distance_km,distance_deficit_m")
+                      "distance_km,distance_deficit_m,energy_battery_terminal_net_wh")
     before = (out / "sweep.csv").read_bytes()
     code, _, err = run_cli(capsys, "sweep", "--fr", "4.0", "--cycle", "nedc", "--out", str(out))
     assert code == 2 and "exists" in err and len(err.strip().splitlines()) == 1
