@@ -41,7 +41,6 @@ of every comparison and energy sum of that channel, on the model side too.
 
 from __future__ import annotations
 
-import csv
 import math
 import os
 from dataclasses import dataclass, field
@@ -50,6 +49,7 @@ from typing import Any
 
 import numpy as np
 
+from twin.cycles.unit_csv import parse_number, read_unit_table
 from twin.errors import TwinInputError
 from twin.gears import PrescribedGears
 from twin.units import KPH_TO_MPS, KW_TO_W, RPM_TO_RAD_S
@@ -298,19 +298,6 @@ def _column_role(name: str, where: str) -> tuple[str, float] | None:
     return None
 
 
-def _cell(text: str, column: str, line_no: int, where: str) -> float:
-    s = text.strip()
-    if s == "" or s.lower() in ("nan", "na", "null"):
-        return math.nan
-    try:
-        x = float(s)
-    except ValueError:
-        raise TwinInputError(f"{where}: column '{column}' has a non-numeric value {s!r} at line {line_no}") from None
-    if math.isinf(x):
-        raise TwinInputError(f"{where}: column '{column}' has an infinite value at line {line_no}")
-    return x
-
-
 def _nan_stretches(x: np.ndarray) -> list[tuple[int, int]]:
     """(first index, length) of each run of NaNs."""
     bad = np.isnan(x).astype(np.int8)
@@ -336,26 +323,10 @@ def read_measured(path: str | os.PathLike[str], sidecar: str | os.PathLike[str] 
     rename = {k.strip().lower(): v.strip().lower() for k, v in (meta.get("channels") or {}).items()}
     try:
         with path.open("r", encoding="utf-8-sig", newline="") as fh:
-            rows = [(n + 1, r) for n, r in enumerate(csv.reader(fh))]
-    except UnicodeDecodeError as exc:
-        raise TwinInputError(f"{where}: cannot read the file as UTF-8 text ({exc.reason})") from None
-    except csv.Error as exc:
-        raise TwinInputError(f"{where}: malformed CSV ({exc})") from None
+            table = read_unit_table(fh, where, rename=rename, rename_source="the sidecar")
     except OSError as exc:
         raise TwinInputError(f"{where}: cannot read: {exc.strerror or exc}") from None
-    rows = [(n, r) for n, r in rows if r and any(c.strip() for c in r) and not r[0].lstrip().startswith("#")]
-    if not rows:
-        raise TwinInputError(f"{where}: file is empty (no header row)")
-    header_line, raw_header = rows[0]
-    header = [c.strip().lower() for c in raw_header]
-    missing_daq = sorted(k for k in rename if k not in header)
-    if missing_daq:
-        raise TwinInputError(f"{where}: the sidecar maps DAQ column(s) {', '.join(missing_daq)} that the CSV "
-                             f"does not have")
-    header = [rename.get(h, h) for h in header]
-    dupes = sorted({h for h in header if h and header.count(h) > 1})
-    if dupes:
-        raise TwinInputError(f"{where}: duplicate column(s) {', '.join(dupes)} (after the sidecar's channel names)")
+    header = table.header
     roles: dict[str, tuple[int, str, float]] = {}
     ignored: list[str] = []
     for i, h in enumerate(header):
@@ -374,7 +345,7 @@ def read_measured(path: str | os.PathLike[str], sidecar: str | os.PathLike[str] 
     if "speed_mps" not in roles:
         raise TwinInputError(f"{where}: missing driven-speed column (speed_kmh, speed_kph or speed_mps); "
                              f"found {found}")
-    data = rows[1:]
+    data = table.rows
     if len(data) < 2:
         raise TwinInputError(f"{where}: needs at least 2 data rows, got {len(data)}")
     numeric = {c: r for c, r in roles.items() if c != "phase"}
@@ -382,11 +353,8 @@ def read_measured(path: str | os.PathLike[str], sidecar: str | os.PathLike[str] 
     phase: list[str] = []
     i_phase = roles["phase"][0] if "phase" in roles else -1
     for k, (line_no, row) in enumerate(data):
-        if len(row) != len(header):
-            raise TwinInputError(f"{where}: line {line_no} has {len(row)} fields, the header (line {header_line}) "
-                                 f"has {len(header)}")
         for c, (i, h, _) in numeric.items():
-            values[c][k] = _cell(row[i], h, line_no, where)
+            values[c][k] = parse_number(row[i], h, line_no, where, missing_ok=True)
         phase.append(row[i_phase].strip() if i_phase >= 0 else "")
     line_of = [n for n, _ in data]
     for c, (_, _, factor) in numeric.items():

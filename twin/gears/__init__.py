@@ -13,7 +13,7 @@ Strategies
 
 ``nedc`` (:class:`Prescribed`)
     The gears the cycle prescribes by time, data that travel with the cycle
-    (``Cycle.gears``, a :class:`PrescribedGears`); the NEDC carries the gear use of
+    (``Cycle.gears``, a :class:`PrescribedGears` of `twin.cycles`); the NEDC carries the gear use of
     UN ECE R83 Annex 4a (:data:`NEDC_GEARS`, read from ``twin/data/cycles/nedc_gears.csv``).
 ``schedule``
     Speed thresholds with hysteresis (:class:`ShiftSchedule`,
@@ -24,11 +24,11 @@ Strategies
 ``fixed:N``
     One gear throughout. :func:`parse_strategy` reads these names.
 
-Modules: `prescribed` (gear tables that travel with a cycle; the NEDC's R83 gears), `schedule` (shift
+The prescribed tables are data of the cycles (`twin.cycles.prescribed`, re-exported here). Modules: `schedule` (shift
 speeds with hysteresis), `optimal` (the least-power gear, kick-down), `strategy` (the parsed strategies).
 """
 
-from twin.gears.prescribed import (ECE_SEGMENTS, ECE_STARTS_S, EUDC_SEGMENTS, EUDC_START_S, NEDC_DURATION_S,
+from twin.cycles.prescribed import (ECE_SEGMENTS, ECE_STARTS_S, EUDC_SEGMENTS, EUDC_START_S, NEDC_DURATION_S,
                                    NEDC_GEARS, PrescribedGears, nedc_gear_schedule, nedc_shift_windows)
 from twin.gears.schedule import ScheduleShifter, ShiftSchedule, schedule_gears_vectorised
 from twin.gears.optimal import OptimalShifter, feasible_kickdown, optimal_gears

@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from twin.errors import TwinInputError
-from twin.gears.prescribed import PrescribedGears
+from twin.cycles.prescribed import PrescribedGears
 
 if TYPE_CHECKING:
     from twin.config import VehicleParams

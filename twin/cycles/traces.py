@@ -1,4 +1,4 @@
-"""Driving cycles: target-speed traces for the dyno twin.
+"""Cycle traces: the `Cycle` and the user CSV format of a speed trace.
 
 A :class:`Cycle` is an immutable speed-versus-time trace (SI units inside: seconds,
 metres per second) with an optional road grade and optional phase labels. Cycles
@@ -32,49 +32,21 @@ whose message names the file, and where it applies the column and the line.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import math
-import os
 from collections.abc import Iterable, Sequence
-from functools import lru_cache
-from importlib import resources
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any, NamedTuple
 
 import numpy as np
 
+from twin import limits
+from twin.cycles.prescribed import PrescribedGears
+from twin.cycles.unit_csv import parse_number, pick_column, read_unit_table
 from twin.errors import TwinInputError
-from twin.limits import MAX_CYCLE_FILE_BYTES, MAX_CYCLE_ROWS, MAX_CYCLE_STEP_S
-from twin.gears import NEDC_GEARS, PrescribedGears
+from twin.limits import MAX_CYCLE_FILE_BYTES, MAX_CYCLE_STEP_S
 from twin.units import MPS_TO_KPH
-
-__all__ = [
-    "BUILTIN_CYCLES",
-    "CYCLE_ALIASES",
-    "Cycle",
-    "CyclePhase",
-    "list_cycles",
-    "load_cycle",
-]
-
-#: Builtin cycle names mapped to their CSV file in ``twin/data/cycles``.
-BUILTIN_CYCLES: MappingProxyType[str, str] = MappingProxyType(
-    {
-        "nedc": "nedc.csv",
-        "wltc1": "wltc_class1.csv",
-        "wltc2": "wltc_class2.csv",
-        "wltc3a": "wltc_class3a.csv",
-        "wltc3b": "wltc_class3b.csv",
-    }
-)
-
-#: Gears prescribed with a builtin cycle (data that travel with the cycle as ``Cycle.gears``).
-BUILTIN_GEARS: MappingProxyType[str, PrescribedGears] = MappingProxyType({"nedc": NEDC_GEARS})
-
-#: Alternative names accepted by :func:`load_cycle`, mapped to a key of ``BUILTIN_CYCLES``.
-CYCLE_ALIASES: MappingProxyType[str, str] = MappingProxyType({"wltc3": "wltc3b"})
 
 _TIME_COLUMNS_S: tuple[str, ...] = ("time_s", "t_s")
 #: Speed column name -> factor that turns the column's unit into m/s (as a divisor).
@@ -183,8 +155,8 @@ class Cycle:
             bad = np.flatnonzero(~np.isfinite(arr))
             if bad.size:
                 raise TwinInputError(f"{owner}: {label} has a non-finite value at index {bad[0]}")
-        if n > MAX_CYCLE_ROWS:
-            raise TwinInputError(f"{owner}: {n} samples, more than the limit of {MAX_CYCLE_ROWS}")
+        if n > limits.MAX_CYCLE_ROWS:
+            raise TwinInputError(f"{owner}: {n} samples, more than the limit of {limits.MAX_CYCLE_ROWS}")
         if time_s[0] < 0.0:
             raise TwinInputError(f"{owner}: time_s starts at {time_s[0]:g} s; times must be >= 0")
         steps = np.flatnonzero(np.diff(time_s) <= 0.0)
@@ -376,34 +348,8 @@ class Cycle:
 
 
 # ------------------------------------------------------------------- CSV reader
-def _parse_number(cell: str, column: str, line_no: int, where: str) -> float:
-    """Parse one numeric CSV cell; reject blanks, text, NaN and infinities."""
-    text = cell.strip()
-    if not text:
-        raise TwinInputError(f"{where}: column '{column}' has an empty value at line {line_no}")
-    try:
-        value = float(text)
-    except ValueError:
-        raise TwinInputError(
-            f"{where}: column '{column}' has a non-numeric value {text!r} at line {line_no}"
-        ) from None
-    if math.isnan(value):
-        raise TwinInputError(f"{where}: column '{column}' has a NaN at line {line_no}")
-    if math.isinf(value):
-        raise TwinInputError(f"{where}: column '{column}' has an infinite value at line {line_no}")
-    return value
-
-
-def _pick_column(header: list[str], accepted: Iterable[str], kind: str, where: str) -> str | None:
-    """Return the one accepted column present in ``header`` (None if absent)."""
-    present = [name for name in accepted if name in header]
-    if len(present) > 1:
-        raise TwinInputError(f"{where}: more than one {kind} column ({', '.join(present)}); keep one")
-    return present[0] if present else None
-
-
 def _parse_cycle_rows(rows: Iterable[str], where: str, name: str, source: str) -> Cycle:
-    """Build a Cycle from CSV text lines.
+    """Build a Cycle from CSV text lines (read by the shared unit-header reader, `twin.cycles.unit_csv`).
 
     Args:
         rows: The file's lines (an open text file will do).
@@ -417,86 +363,43 @@ def _parse_cycle_rows(rows: Iterable[str], where: str, name: str, source: str) -
     Raises:
         TwinInputError: On any format or value problem.
     """
-    reader = csv.reader(rows)
-    header: list[str] | None = None
-    header_line = 0
+    table = read_unit_table(rows, where, max_rows=limits.MAX_CYCLE_ROWS)
+    header = table.header
+    found = ", ".join(repr(h) for h in header)
+    col_time = pick_column(header, _TIME_COLUMNS_S, "time", where)
+    if col_time is None:
+        raise TwinInputError(f"{where}: missing time column; found columns {found}; "
+                             f"accepted time columns: {', '.join(_TIME_COLUMNS_S)}")
+    col_speed = pick_column(header, _SPEED_COLUMNS, "speed", where)
+    if col_speed is None:
+        raise TwinInputError(f"{where}: missing speed column; found columns {found}; "
+                             f"accepted speed columns: {', '.join(_SPEED_COLUMNS)}")
+    col_grade = pick_column(header, _GRADE_COLUMNS, "grade", where)
+    i_time, i_speed = header.index(col_time), header.index(col_speed)
+    i_grade = header.index(col_grade) if col_grade is not None else None
+    i_phase = header.index(_PHASE_COLUMN) if _PHASE_COLUMN in header else -1
     time_s: list[float] = []
     speed_raw: list[float] = []
     grade_raw: list[float] = []
     phase: list[str] = []
     line_nos: list[int] = []
-    i_time = i_speed = i_phase = -1
-    i_grade: int | None = None
-    col_time = col_speed = ""
-    col_grade: str | None = None
-    try:
-        for row in reader:
-            line_no = reader.line_num
-            if not row or all(not cell.strip() for cell in row):
-                continue
-            if row[0].lstrip().startswith("#"):
-                continue
-            if header is None:
-                header = [cell.strip().lstrip("\ufeff").lower() for cell in row]
-                header_line = line_no
-                dupes = sorted({h for h in header if h and header.count(h) > 1})
-                if dupes:
-                    raise TwinInputError(f"{where}: duplicate column(s) in header: {', '.join(dupes)}")
-                found = ", ".join(repr(h) for h in header)
-                picked_time = _pick_column(header, _TIME_COLUMNS_S, "time", where)
-                if picked_time is None:
-                    raise TwinInputError(
-                        f"{where}: missing time column; found columns {found}; "
-                        f"accepted time columns: {', '.join(_TIME_COLUMNS_S)}"
-                    )
-                picked_speed = _pick_column(header, _SPEED_COLUMNS, "speed", where)
-                if picked_speed is None:
-                    raise TwinInputError(
-                        f"{where}: missing speed column; found columns {found}; "
-                        f"accepted speed columns: {', '.join(_SPEED_COLUMNS)}"
-                    )
-                col_time, col_speed = picked_time, picked_speed
-                col_grade = _pick_column(header, _GRADE_COLUMNS, "grade", where)
-                i_time, i_speed = header.index(col_time), header.index(col_speed)
-                i_grade = header.index(col_grade) if col_grade is not None else None
-                i_phase = header.index(_PHASE_COLUMN) if _PHASE_COLUMN in header else -1
-                continue
-            if len(row) != len(header):
-                raise TwinInputError(
-                    f"{where}: line {line_no} has {len(row)} fields but the header "
-                    f"(line {header_line}) has {len(header)}"
-                )
-            t = _parse_number(row[i_time], col_time, line_no, where)
-            if t < 0.0:
-                raise TwinInputError(
-                    f"{where}: column '{col_time}' has a negative time {t:g} at line {line_no}"
-                )
-            if time_s and t <= time_s[-1]:
-                raise TwinInputError(
-                    f"{where}: time not strictly increasing at line {line_no} "
-                    f"({col_time} = {t:g} after {time_s[-1]:g})"
-                )
-            v = _parse_number(row[i_speed], col_speed, line_no, where)
-            if v < 0.0:
-                raise TwinInputError(
-                    f"{where}: column '{col_speed}' has a negative speed {v:g} at line {line_no}"
-                )
-            if i_grade is not None and col_grade is not None:
-                g = _parse_number(row[i_grade], col_grade, line_no, where)
-                grade_raw.append(g)
-            if len(time_s) >= MAX_CYCLE_ROWS:  # stop reading at the limit, before the whole file is parsed
-                raise TwinInputError(f"{where}: more than {MAX_CYCLE_ROWS} samples (the limit)")
-            time_s.append(t)
-            speed_raw.append(v)
-            line_nos.append(line_no)
-            phase.append(row[i_phase].strip() if i_phase >= 0 else "")
-    except csv.Error as exc:
-        raise TwinInputError(f"{where}: malformed CSV at line {reader.line_num}: {exc}") from None
-    except UnicodeDecodeError as exc:
-        raise TwinInputError(f"{where}: cannot read the file as UTF-8 text ({exc.reason})") from None
+    for line_no, row in table.rows:
+        t = parse_number(row[i_time], col_time, line_no, where)
+        if t < 0.0:
+            raise TwinInputError(f"{where}: column '{col_time}' has a negative time {t:g} at line {line_no}")
+        if time_s and t <= time_s[-1]:
+            raise TwinInputError(f"{where}: time not strictly increasing at line {line_no} "
+                                 f"({col_time} = {t:g} after {time_s[-1]:g})")
+        v = parse_number(row[i_speed], col_speed, line_no, where)
+        if v < 0.0:
+            raise TwinInputError(f"{where}: column '{col_speed}' has a negative speed {v:g} at line {line_no}")
+        if i_grade is not None and col_grade is not None:
+            grade_raw.append(parse_number(row[i_grade], col_grade, line_no, where))
+        time_s.append(t)
+        speed_raw.append(v)
+        line_nos.append(line_no)
+        phase.append(row[i_phase].strip() if i_phase >= 0 else "")
 
-    if header is None:
-        raise TwinInputError(f"{where}: file is empty (no header row, no data rows)")
     if not time_s:
         raise TwinInputError(f"{where}: header found but no data rows")
     if len(time_s) < 2:
@@ -547,81 +450,3 @@ def _read_csv_file(path: Path) -> Cycle:
         raise TwinInputError(f"{where}: cannot read: {exc.strerror or exc}") from None
 
 
-@lru_cache(maxsize=None)
-def _load_builtin(name: str) -> Cycle:
-    """Load (once) a builtin cycle from the package data; ``name`` is a BUILTIN_CYCLES key."""
-    resource = resources.files("twin") / "data" / "cycles" / BUILTIN_CYCLES[name]
-    source = f"builtin:{name}"
-    with resource.open("r", encoding="utf-8", newline="") as fh:
-        cycle = _parse_cycle_rows(fh, f"builtin cycle '{name}' ({BUILTIN_CYCLES[name]})", name, source)
-    table = BUILTIN_GEARS.get(name)
-    return dataclasses.replace(cycle, gears=table) if table is not None else cycle
-
-
-def _valid_names_text() -> str:
-    aliases = ", ".join(f"{a} (= {t})" for a, t in CYCLE_ALIASES.items())
-    return f"{', '.join(BUILTIN_CYCLES)}, {aliases}"
-
-
-def load_cycle(name_or_path: str | os.PathLike[str]) -> Cycle:
-    """Load a builtin cycle by name or a user cycle from a CSV file.
-
-    Args:
-        name_or_path: A builtin name (case-insensitive: nedc, wltc1, wltc2,
-            wltc3a, wltc3b, or the alias wltc3 = wltc3b), or the path of a CSV
-            file in the format described in the module docstring. A name wins
-            over a file of the same name in the working directory.
-
-    Returns:
-        The Cycle. Builtins are cached and shared (they are immutable); their
-        ``source`` is 'builtin:<name>'. User cycles are named after the file
-        stem and keep the path as ``source``. Time steps need not be uniform.
-
-    Raises:
-        TwinInputError: Unknown name, missing/unreadable file or bad contents.
-    """
-    if isinstance(name_or_path, str):
-        key = name_or_path.strip().lower()
-        key = CYCLE_ALIASES.get(key, key)
-        if key in BUILTIN_CYCLES:
-            return _load_builtin(key)
-    path = Path(os.fspath(name_or_path))
-    if path.exists():
-        return _read_csv_file(path)
-    text = str(path)
-    looks_like_path = path.suffix != "" or os.sep in text or (os.altsep is not None and os.altsep in text)
-    if looks_like_path:
-        raise TwinInputError(
-            f"cycle file '{path}': file not found (builtin cycles: {_valid_names_text()})"
-        )
-    raise TwinInputError(
-        f"unknown cycle {text!r}: not a builtin cycle and no such file; "
-        f"builtin cycles: {_valid_names_text()}"
-    )
-
-
-def list_cycles() -> list[dict[str, Any]]:
-    """Summarise the builtin cycles.
-
-    Returns:
-        One dict per builtin cycle (aliases not repeated) with keys ``name``,
-        ``duration_s``, ``distance_km``, ``max_speed_kmh``, ``mean_speed_kmh``
-        (includes stops), ``phases`` (phase labels in time order, one per
-        contiguous run, so a repeated phase appears twice) and ``aliases``
-        (other names accepted by :func:`load_cycle`).
-    """
-    out: list[dict[str, Any]] = []
-    for name in BUILTIN_CYCLES:
-        cycle = _load_builtin(name)
-        out.append(
-            {
-                "name": name,
-                "duration_s": cycle.duration_s,
-                "distance_km": cycle.distance_m / 1000.0,
-                "max_speed_kmh": cycle.max_speed_mps * MPS_TO_KPH,
-                "mean_speed_kmh": cycle.mean_speed_mps * MPS_TO_KPH,
-                "phases": [p.label for p in cycle.phases()],
-                "aliases": sorted(a for a, target in CYCLE_ALIASES.items() if target == name),
-            }
-        )
-    return out

@@ -1,4 +1,6 @@
-"""Prescribed gears: a gear table that travels with its cycle (`Cycle.gears`); the NEDC's is R83's.
+"""Prescribed gears: a gear table that travels with its cycle (`Cycle.gears`) as data; the NEDC's is R83's.
+
+The gear strategy that drives such a table is `twin.gears.Prescribed`.
 
 NEDC encoding
 -------------
