@@ -8,8 +8,9 @@ the same target). A claimed folder is filled under a temporary name and renamed 
 `OutputTarget.commit`, so it is complete or absent; `release_outputs` (called by the CLI on every
 exit, Ctrl-C and SIGTERM included) removes whatever was not committed. A run folder
 (`twin run ... --out DIR`) is written by `write_run_dir` and read back by `find_trajectory`,
-`read_summary`, `load_run_params` and `resolve_scene` (used by `twin render`); this module is the only
-place that knows its layout.
+`read_summary`, `load_run_params` and `resolve_scene` (used by `twin render`); the forward run's
+`trajectory.npz` is written by `save_trajectory` and read by `read_trajectory`. This module is the only
+place that knows their layout.
 """
 
 from __future__ import annotations
@@ -348,6 +349,59 @@ def find_trajectory(run_dir: str | os.PathLike[str]) -> Path:
         return nested
     raise TwinInputError(f"'{run_dir}' has no trajectory.npz: save a run with `twin run SCENE --cycle NAME --out "
                          f"{run_dir}` (forward model) first")
+
+
+TRAJECTORY_LOG_KEYS = ("time_s", "speed_ref_mps", "speed_mps", "gear", "motor_speed_rad_s", "motor_torque_nm",
+                       "battery_soc", "battery_internal_power_w")
+"""The forward run's time-series columns that `trajectory.npz` keeps beside the states (as log_<name>)."""
+
+
+def save_trajectory(path: str | os.PathLike[str], traj: dict[str, Any], series: dict[str, Any]) -> None:
+    """Write a forward run's `trajectory.npz` (atomically): the saved states (traj_time_s, qpos as float32,
+    gear_events) and the log columns `render` overlays (log_*); `read_trajectory` reads it back."""
+    import numpy as np
+
+    keep = {k: series[k] for k in TRAJECTORY_LOG_KEYS}
+    if "phase" in series:
+        keep["phase"] = np.asarray(series["phase"], dtype=str)
+
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, traj_time_s=traj["time_s"], qpos=traj["qpos"].astype(np.float32),
+                                gear_events=traj["gear_events"], **{f"log_{k}": v for k, v in keep.items()})
+
+    atomic_write(path, write)
+
+
+def read_trajectory(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """The arrays of a `trajectory.npz` written by `save_trajectory`, checked: traj_time_s (n+1,) and qpos
+    (n+1, nq) finite, log_* as saved (phase as text).
+
+    Raises:
+        TwinInputError: the file is missing, unreadable or lacks traj_time_s / qpos.
+    """
+    import numpy as np
+
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+    except FileNotFoundError:
+        raise TwinInputError(f"'{path}' does not exist") from None
+    except Exception as exc:  # noqa: BLE001 - truncated or foreign file: zipfile, zlib, numpy format errors
+        detail = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise TwinInputError(f"'{path}' is not a readable trajectory file ({detail})") from None
+    for key in ("traj_time_s", "qpos"):
+        if key not in data:
+            raise TwinInputError(f"'{path}' has no '{key}' array (not a twin trajectory)")
+    t, q = data["traj_time_s"], data["qpos"]
+    for key, arr in (("traj_time_s", t), ("qpos", q)):
+        if arr.dtype.kind not in "fiu" or not np.all(np.isfinite(arr)):
+            raise TwinInputError(f"'{path}': '{key}' must hold finite numbers, got {arr.dtype} data")
+    if q.ndim != 2 or q.shape[0] != t.shape[0] or t.shape[0] < 1:
+        raise TwinInputError(f"'{path}': qpos {q.shape} does not match traj_time_s {t.shape}")
+    if "log_phase" in data:
+        data["log_phase"] = data["log_phase"].astype(str)
+    return data
 
 
 def read_summary(folder: str | os.PathLike[str]) -> dict[str, Any]:

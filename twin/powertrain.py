@@ -5,11 +5,19 @@ engaged gear's overall ratio, `powertrain_point` solves the motor operating poin
 envelope, the regeneration/friction split and every power term, with the equations of
 `twin.physics`. The backward model calls it on whole traces (arrays), the forward model's optimal
 gear choice on one speed and all gears at once.
+
+The forward model's control step has its own entry, `step_command` (pedal and state -> motor, friction
+and loss torques), written once for floats (the step loop) and arrays (tests, analyses) in the way of
+`twin.physics.battery`; and the rotor synchroniser in neutral, `rotor_sync_fraction`, is the one law both
+models turn the rotor by.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from types import SimpleNamespace
+from typing import Any, Callable
 
 import numpy as np
 
@@ -156,8 +164,7 @@ def wheel_force_available_n(p: "VehicleParams", speed_mps: np.ndarray, total_rat
     """Largest tractive force the motor can put on the road at a speed in a gear [N]."""
     c = build_components(p)
     w_m = np.asarray(speed_mps) / p.vehicle.wheel_radius_m * total_ratio
-    t_env = c.drive_torque_limit_nm(w_m)
-    return t_env * total_ratio * c.eta / p.vehicle.wheel_radius_m
+    return driveline.driving_force_n(c.drive_torque_limit_nm(w_m), total_ratio, c.eta, p.vehicle.wheel_radius_m)
 
 
 def top_speed_mps(p: "VehicleParams", total_ratio: float, loaded: bool = True, v_max_mps: float = 80.0,
@@ -182,3 +189,119 @@ def top_speed_mps(p: "VehicleParams", total_ratio: float, loaded: bool = True, v
     cross = v[k] + (v[k + 1] - v[k]) * m0 / (m0 - m1) if m1 <= 0.0 else math.inf
     v_limit = p.motor.max_speed_rad_s * p.vehicle.wheel_radius_m / total_ratio
     return float(min(cross, v_limit))
+
+
+# ---------------------------------------------------------------------------------------------
+# The forward model's control step: one form for floats and arrays
+
+
+def rotor_sync_fraction(dt_s, time_left_s):  # noqa: ANN001, ANN201 - float or array in, same out
+    """The motor controller's law for the rotor in neutral (active synchronisation), for both models: over a
+    step of `dt_s` it closes this fraction of the gap between the rotor's speed and its target, which it
+    reaches `time_left_s` from now at a steady rate (at the end of a shift's torque gap: the next gear's
+    speed; with no gear to come: rest, `gears.neutral_spin_down_s` ahead); never in less than one step.
+
+    The forward model asks the motor for J (w_target - w) f / dt; the backward model's rotor speeds are
+    the same law applied step after step (a product of (1 - f)).
+    """
+    if isinstance(dt_s, float):
+        return dt_s / (time_left_s if time_left_s > dt_s else dt_s)
+    return np.asarray(dt_s, dtype=float) / np.maximum(time_left_s, dt_s)
+
+
+@dataclass(frozen=True)
+class StepConstants:
+    """What `step_command` needs of the van, taken from the components once per run."""
+
+    eta: float  # driveline efficiency
+    brake_force_max_n: float  # the braking force of a full brake pedal (friction_max_decel x mass)
+    wheel_radius_m: float
+    regen_share: float
+    m_stop_kg: float  # the equivalent mass (1st gear) the stop clamp brings to rest within one step
+    motor_side_kg_m2: float
+    dt_s: float
+    braking: Any  # twin.config.Braking (the regeneration fade)
+
+
+def step_constants(c: Components, dt_s: float) -> StepConstants:
+    p = c.params
+    return StepConstants(eta=float(c.eta), brake_force_max_n=p.braking.friction_max_decel_mps2 * p.vehicle.mass_kg,
+                         wheel_radius_m=p.vehicle.wheel_radius_m, regen_share=p.braking.regen_share,
+                         m_stop_kg=float(vehicle.equivalent_mass_kg(p, float(c.ratios[0]))),
+                         motor_side_kg_m2=c.inertias.motor_side_kg_m2, dt_s=float(dt_s), braking=p.braking)
+
+
+def _step_equations(maximum: Callable, minimum: Callable, copysign: Callable, fade: Callable,
+                    loss_torque: Callable, charge_limited: Callable) -> SimpleNamespace:
+    """The control step's equations on the given functions (builtins and `math` for floats, numpy for
+    arrays); the branches are `maximum`, `minimum` and products with conditions, never `if`."""
+
+    def command(k: StepConstants, pedal, v, wm, alpha, ratio, gb_ratio, t_up, t_lo, p_charge_max):  # noqa: ANN001, ANN202
+        engaged = ratio > 0.0
+        # braking demand at the wheels (<= 0): the share x fade offered to regeneration, through the driveline
+        # (T_w eta / i), within the generating envelope and the battery's charge acceptance
+        t_w_dem = minimum(pedal, 0.0) * k.brake_force_max_n * k.wheel_radius_m
+        t_w_regen = t_w_dem * k.regen_share * (fade(v, k.braking) * (v > 0.0))
+        t_m_regen = maximum(t_w_regen * k.eta / maximum(ratio, 1e-9) * engaged, -t_lo)
+        t_m_regen = charge_limited(wm, t_m_regen, p_charge_max)
+        # accelerator: the fraction of the motoring envelope; friction brakes: the rest of the braking demand
+        t_m = maximum(pedal, 0.0) * t_up + t_m_regen
+        t_w_mot = t_m_regen * ratio / k.eta
+        t_fric = minimum(0.0, t_w_dem - t_w_mot)
+        # the friction brakes only stop the van, never drive it backwards
+        t_fric = maximum(t_fric, -k.m_stop_kg * maximum(v, 0.0) * k.wheel_radius_m / k.dt_s)
+        # driveline loss torque on the gearbox output, opposing the rotation (on the torque the motor side
+        # sends into the gearbox: the motor's less its rotor's inertia torque)
+        spinning = engaged & (abs(wm) > 1e-6)
+        t_loss = -copysign(loss_torque(t_m - k.motor_side_kg_m2 * alpha, k.eta) * gb_ratio, wm) * spinning
+        return t_m, t_fric, t_loss
+
+    return SimpleNamespace(command=command)
+
+
+def _charge_limited_float(motor_map: Any) -> Callable:
+    loss_at, generating = motor_map.loss_scalar_w, motor_map.generating_torque_for_power_nm
+
+    def charge_limited(wm: float, t_m: float, p_max: float) -> float:
+        # (losses only make the electrical power larger: check them only if the shaft power exceeds the limit)
+        if t_m * wm < -p_max and t_m * wm + loss_at(wm, t_m) < -p_max:
+            # scale the regenerative torque back so that the electrical power fits
+            return float(generating(np.array([wm]), np.array([-p_max]), np.array([t_m]))[0])
+        return t_m
+
+    return charge_limited
+
+
+def _charge_limited_array(motor_map: Any) -> Callable:
+    def charge_limited(wm: np.ndarray, t_m: np.ndarray, p_max: np.ndarray) -> np.ndarray:
+        wm, t_m, p_max = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (wm, t_m, p_max)))
+        over = (t_m * wm < -p_max) & (t_m * wm + motor_map.loss_w(wm, t_m) < -p_max)
+        if not over.any():
+            return t_m
+        out = np.array(t_m)
+        out[over] = motor_map.generating_torque_for_power_nm(wm[over], -p_max[over], t_m[over])
+        return out
+
+    return charge_limited
+
+
+def step_command(c: Components, array: bool = False) -> Callable:
+    """The forward model's control step for one van, on floats (default) or arrays:
+
+        command(k, pedal, speed_mps, motor_speed_rad_s, motor_accel_rad_s2, ratio, gearbox_ratio,
+                drive_limit_nm, regen_limit_nm, charge_limit_w) -> (motor_nm, friction_nm, loss_nm)
+
+    `k` = `step_constants(c, dt)`; `ratio` the engaged gear's overall ratio (0: neutral), `gearbox_ratio` its
+    gearbox ratio (the loss torque acts on the gearbox output); the limits are the motoring and generating
+    envelopes at the motor speed (magnitudes, 0 in neutral) and the battery's charge acceptance [W, >= 0].
+    Returns the motor torque (accelerator: the pedal's fraction of the envelope; brake: regeneration first,
+    `twin.physics.braking`), the friction torque at the wheels (<= 0, never beyond stopping the van within
+    the step) and the driveline loss torque on the gearbox output (`twin.physics.driveline`).
+    """
+    if array:
+        eq = _step_equations(np.maximum, np.minimum, np.copysign, braking.regen_fade, driveline.loss_torque_nm,
+                             _charge_limited_array(c.motor_map))
+    else:
+        eq = _step_equations(max, min, math.copysign, braking.regen_fade, driveline.loss_torque_nm,
+                             _charge_limited_float(c.motor_map))
+    return eq.command

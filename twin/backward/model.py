@@ -172,7 +172,7 @@ def _evaluate(c: Components, cycle: Cycle, strategy: gearlib.GearStrategy, fr_sc
         f_grade = road_load.grade_force_n(p.vehicle.mass_kg, p.environment.gravity_mps2, iv["grade"])
         driven = np.array(speeds)
         driven[bad_rows] = _repair_speeds(c, strategy, t, speeds[0], f_grade, infeasible_ref[bad_rows],
-                                          fr_scale[bad_rows, 0], prescribed=gear[0] if isinstance(strategy, gearlib.Prescribed) else None)
+                                          fr_scale[bad_rows, 0])
         moved = driven != speeds  # samples off the reference
         if moved.any():
             speeds = driven

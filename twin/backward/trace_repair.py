@@ -233,11 +233,8 @@ def repair_trace(c: Components, strategy: gearlib.GearStrategy, time_s: np.ndarr
     n = len(v_ref) - 1
     dt = np.diff(time_s).tolist()
     fg = np.asarray(grade_force_n, dtype=float).tolist()
-    prescribed = None
-    if isinstance(strategy, gearlib.Prescribed):
-        prescribed = strategy.at(time_s[:-1] + 0.5 * np.diff(time_s)).tolist()
-    elif isinstance(strategy, gearlib.Fixed):
-        prescribed = [strategy.gear] * n
+    law = strategy.repair_gears(time_s[:-1], np.diff(time_s))
+    prescribed = law.tolist() if law is not None else None
     allowed = [(g,) for g in prescribed] if prescribed is not None else [tuple(range(1, c.n_gears + 1))] * n
     h = 1.0 / TABLE_STEP_MPS
     rows = table.tolist()
@@ -289,12 +286,7 @@ def repair_traces(c: Components, strategy: gearlib.GearStrategy, time_s: np.ndar
     last = table.shape[-1] - 2
     h = 1.0 / TABLE_STEP_MPS
     dt = np.diff(time_s)
-    if isinstance(strategy, gearlib.Prescribed):
-        prescribed = strategy.at(time_s[:-1] + 0.5 * dt)
-    elif isinstance(strategy, gearlib.Fixed):
-        prescribed = np.full(n, strategy.gear)
-    else:
-        prescribed = None
+    prescribed = strategy.repair_gears(time_s[:-1], dt)
     rows = np.arange(k_rows)
     gear_idx = np.arange(1, table.shape[1])
 
@@ -328,24 +320,22 @@ def repair_traces(c: Components, strategy: gearlib.GearStrategy, time_s: np.ndar
 
 
 def _repair_speeds(c: Components, strategy: gearlib.GearStrategy, time_s: np.ndarray, speed_mps: np.ndarray,
-                   grade_force_n: np.ndarray, infeasible: np.ndarray, ratio_scale: np.ndarray,
-                   prescribed: np.ndarray | None = None) -> np.ndarray:
+                   grade_force_n: np.ndarray, infeasible: np.ndarray, ratio_scale: np.ndarray) -> np.ndarray:
     """Driven speed samples (k, N+1) of rows (final-ratio scales, (k,)) that cannot follow the reference.
 
     On a level road the closed form `repair_traces_exact` applies: one full-power law (the best gear, or
-    one fixed gear), or the prescribed NEDC gear's law run by run. Road grades change the law from
-    interval to interval, and the trace is stepped (`repair_trace(s)`, midpoint); so is a trace that would
-    enter neutral behind the trace.
+    one gear throughout), or the strategy's gear of each interval (`repair_gears`, e.g. the prescribed NEDC
+    gears) run by run. Road grades change the law from interval to interval, and the trace is stepped
+    (`repair_trace(s)`, midpoint); so is a trace that would enter neutral behind the trace.
     """
     if not np.any(grade_force_n):
         v_top = float(np.max(speed_mps))
-        if not isinstance(strategy, gearlib.Prescribed):
-            gears = (strategy.gear,) if isinstance(strategy, gearlib.Fixed) else None
-            acc = _full_power_accel(c, ratio_scale, v_top, gears)
-            return repair_traces_exact(acc if gears is None else acc[:, 0], TABLE_STEP_MPS, time_s, speed_mps)
-        # the prescribed gear's law, run by run (the gears as `select_gears` gave them, or R83's)
-        law = (np.asarray(prescribed) if prescribed is not None
-               else strategy.at(time_s[:-1] + 0.5 * np.diff(time_s)))
+        law = strategy.repair_gears(time_s[:-1], np.diff(time_s))
+        if law is None:  # the best gear at each speed
+            return repair_traces_exact(_full_power_accel(c, ratio_scale, v_top), TABLE_STEP_MPS, time_s, speed_mps)
+        if law.size and law[0] > 0 and np.all(law == law[0]):  # one gear throughout
+            acc = _full_power_accel(c, ratio_scale, v_top, (int(law[0]),))
+            return repair_traces_exact(acc[:, 0], TABLE_STEP_MPS, time_s, speed_mps)
         out = repair_traces_exact(_full_power_accel(c, ratio_scale, v_top, tuple(range(c.n_gears + 1))),
                                   TABLE_STEP_MPS, time_s, speed_mps, law=law)
         if out is not None:

@@ -27,17 +27,18 @@ friction-brake losses + change of kinetic energy - synchroniser energy; the resi
 
 from __future__ import annotations
 
-import itertools
 import math
 import time as _time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from controllers import PIDriver, PIDriverGains
 from twin import gears as gearlib
 from twin.gears import resolve_strategy
+from twin.io import save_trajectory
 from twin.results import RunResult, cannot_follow, energy_audit, make_summary
 from twin.components import build_components
 from twin.config import VehicleParams
@@ -45,10 +46,9 @@ from twin.cycles import Cycle
 from twin.metrics import gtr15_drive_quality, j2951_metrics, trace_tolerance
 from twin.physics import battery as batt
 from twin.physics import driveline, road_load
-from twin.physics.braking import regen_fade
 from twin.physics.motor import torque_limit_nm
 from twin.physics import vehicle
-from twin.powertrain import powertrain_point
+from twin.powertrain import SHORTFALL_TOL_NM, powertrain_point, rotor_sync_fraction, step_command, step_constants
 from twin.units import J_TO_WH, KPH_TO_MPS, MPS_TO_KPH
 
 
@@ -61,7 +61,7 @@ def _reference(cycle: Cycle, t: np.ndarray) -> np.ndarray:
 
 
 def run_forward(params: VehicleParams, cycle: Cycle, scene: str | Path = "scenes/dyno.xml",
-                gear_strategy: str | None = None, *, record_trajectory: bool = True,
+                gear_strategy: str | gearlib.GearStrategy | None = None, *, record_trajectory: bool = True,
                 timestep_s: float | None = None, control_dt_s: float | None = None,
                 progress: bool = False, timings: dict[str, float] | None = None,
                 physics_only: bool = True) -> RunResult:
@@ -71,7 +71,8 @@ def run_forward(params: VehicleParams, cycle: Cycle, scene: str | Path = "scenes
         params: validated parameters.
         cycle: the speed trace to follow.
         scene: MJCF scene (dyno or road).
-        gear_strategy: as for the backward model; None = the parameter file's.
+        gear_strategy: as for the backward model (text or a parsed `twin.gears` strategy); None = the
+            parameter file's.
         record_trajectory: keep qpos at every control step (for `twin render`).
         timestep_s, control_dt_s: override the parameter file's steps (convergence studies).
         progress: show a progress bar on stderr.
@@ -89,323 +90,249 @@ def run_forward(params: VehicleParams, cycle: Cycle, scene: str | Path = "scenes
     """
     from twin.forward.sim import DynoSim
 
-    overrides = {}
-    if timestep_s is not None:
-        overrides["timestep_s"] = timestep_s
-    if control_dt_s is not None:
-        overrides["control_dt_s"] = control_dt_s
-    if overrides:
-        from dataclasses import replace
-
-        params = params.replace(simulation=replace(params.simulation, **overrides))
-        params.simulation._check("simulation")
     t_wall = _time.perf_counter()
-    c = build_components(params)
-    p = params
+    p = _with_steps(params, timestep_s, control_dt_s)
+    c = build_components(p)
     strategy = resolve_strategy(p, cycle, gear_strategy)
     sim = DynoSim.from_scene(scene, p, physics_only=physics_only)
     _speed_up(sim)
     sim.reset()
+    plan = _Plan(p, c, cycle, strategy, sim)
+    clock = {"setup": _time.perf_counter() - t_wall}
+    run = _drive(plan, sim, record_trajectory, _progress(plan.n) if progress else None, clock)
+    series, sums = _series(plan, cycle, run.log, sim)
+    summary = _summary(p, c, cycle, strategy, series, sums, run.ke0, sim.kinetic_energy_j(), run.e_sync[0],
+                       series.pop("full_pedal"), plan.dt_s)
+    summary["forward"].update(timestep_s=sim.timestep_s, control_dt_s=plan.dt_s, scene=str(scene))
+    summary["runtime_s"] = _time.perf_counter() - t_wall
+    if timings is not None:
+        timings.update(clock, n_control_steps=plan.n, summary=summary["runtime_s"] - clock["setup"] - clock["loop"])
+    extras: dict[str, Any] = {}
+    if run.traj is not None:
+        t_abs, dt_c = plan.t_abs, plan.dt_s
+        extras["trajectory"] = {"time_s": np.concatenate([t_abs, [t_abs[-1] + dt_c]]) if plan.n else t_abs,
+                                "qpos": run.traj, "gear_events": np.array(run.events, dtype=np.int64).reshape(-1, 2)}
+        extras["files"] = {"trajectory.npz": lambda path, tr=extras["trajectory"], s=series: save_trajectory(path, tr, s)}
+    return RunResult(series=series, summary=summary, params=p, extras=extras)
 
-    dt_c = p.simulation.control_dt_s
-    nsub = int(round(dt_c / sim.timestep_s))
-    t0_cycle = float(cycle.time_s[0])
-    n = int(math.floor((cycle.duration_s + 1e-9) / dt_c))
-    t_rel = np.arange(n) * dt_c
-    t_abs = t0_cycle + t_rel
-    la = p.driver.lookahead_s
-    v_ref = _reference(cycle, t_abs)
-    v_ahead = _reference(cycle, t_abs + la)
-    a_ref = (_reference(cycle, t_abs + la + 0.5 * dt_c) - _reference(cycle, t_abs + la - 0.5 * dt_c)) / dt_c
-    grade = np.interp(t_abs + la, cycle.time_s, cycle.grade)
-    # feed-forward without the gear-dependent rotor share (added per step)
-    f_ff0 = (vehicle.tractive_force_n(p, v_ahead, a_ref, grade, total_ratio=0.0, road=c.road)
-             if p.driver.feedforward else np.zeros(n))
-    grade_now = np.interp(t_abs, cycle.time_s, cycle.grade)
-    f_grade_now = road_load.grade_force_n(p.vehicle.mass_kg, p.environment.gravity_mps2, grade_now)
 
-    # gear plan
-    shift_time = p.gears.shift_time_s
-    if isinstance(strategy, gearlib.Prescribed):
-        tab = strategy.table
-        planned = strategy.at(np.clip(t_abs + 0.5 * shift_time, tab.starts_s[0], tab.end_s))
-    elif isinstance(strategy, gearlib.Fixed):
-        planned = np.full(n, strategy.gear)
-    else:
-        planned = None
-    shifter = gearlib.ScheduleShifter(c.schedule) if isinstance(strategy, gearlib.Schedule) else None
-    optimal = (gearlib.OptimalShifter(dwell_s=p.gears.min_dwell_s, margin_w=p.gears.optimal_margin_w)
-               if isinstance(strategy, gearlib.Optimal) else None)
+def _with_steps(params: VehicleParams, timestep_s: float | None, control_dt_s: float | None) -> VehicleParams:
+    """The parameters with the physics and control steps overridden (convergence studies)."""
+    overrides = {k: v for k, v in (("timestep_s", timestep_s), ("control_dt_s", control_dt_s)) if v is not None}
+    if not overrides:
+        return params
+    from dataclasses import replace
 
-    gains = PIDriverGains.from_params(p.driver)
-    driver = PIDriver(gains)
-    driver.reset()
-    bstate = batt.BatteryState.from_soc(p.battery.soc_initial, c.battery)
-    blim = c.battery_limits
-    bpar = c.battery
+    params = params.replace(simulation=replace(params.simulation, **overrides))
+    params.simulation._check("simulation")
+    return params
 
-    # constants for the loop
-    r_w = p.vehicle.wheel_radius_m
-    eta = c.eta
-    j_m = c.inertias.motor_side_kg_m2
-    ratios = [0.0] + [float(x) for x in c.ratios]
-    gb_ratios = [0.0] + [float(x) for x in p.driveline.gear_ratios]
-    road = c.road
-    absorber = road_load.absorber_force_n
-    mot = p.motor
-    m_total_eq = float(vehicle.equivalent_mass_kg(p, ratios[1]))  # eq. 5 in 1st gear
-    f_brake_max = p.braking.friction_max_decel_mps2 * p.vehicle.mass_kg
-    share, brk = p.braking.regen_share, p.braking
-    loss_at = c.motor_map.loss_scalar_w
-    env = torque_limit_nm
 
-    # preallocated per-step logs (plain lists: a float store is cheaper than a numpy element write;
-    # turned into arrays once after the loop)
-    lg_v, lg_ped, lg_wm, lg_tm, lg_lm, lg_dl, lg_fb, lg_rl, lg_bi, lg_bv, lg_bs, lg_bl, lg_bp, lg_bt, lg_fd, lg_rr, \
-        lg_wl, lg_wr, lg_we = ([0.0] * n for _ in range(19))
-    gear_log = [0] * n
-    shifting_log = [False] * n
-    full_pedal = [False] * n
-    flags_log: list[tuple[bool, ...]] = [()] * n  # which battery limit bound (batt.StepFlags)
-    traj = np.zeros((n + 1, sim.model.nq), dtype=np.float64) if record_trajectory else None
-    traj_eq = []
+class _Plan:
+    """What a forward run knows before its first step: the control-step grid, the reference and its
+    look-ahead, the driver's feed-forward, the van's constants and the step functions."""
 
-    # initial gear
-    target0 = int(planned[0]) if planned is not None else 1
-    e_sync = sim.engage(target0, sync=True)
+    def __init__(self, p: VehicleParams, c: Any, cycle: Cycle, strategy: gearlib.GearStrategy, sim: Any) -> None:
+        self.p, self.c, self.strategy = p, c, strategy
+        self.dt_s = dt_c = p.simulation.control_dt_s
+        self.nsub = int(round(dt_c / sim.timestep_s))
+        self.n = n = int(math.floor((cycle.duration_s + 1e-9) / dt_c))
+        self.t_rel = np.arange(n) * dt_c
+        self.t_abs = t_abs = float(cycle.time_s[0]) + self.t_rel
+        la = p.driver.lookahead_s
+        self.v_ref = _reference(cycle, t_abs)
+        self.v_ahead = _reference(cycle, t_abs + la)
+        self.a_ref = (_reference(cycle, t_abs + la + 0.5 * dt_c) - _reference(cycle, t_abs + la - 0.5 * dt_c)) / dt_c
+        grade = np.interp(t_abs + la, cycle.time_s, cycle.grade)
+        # feed-forward without the gear-dependent rotor share (added per step)
+        self.f_ff0 = (vehicle.tractive_force_n(p, self.v_ahead, self.a_ref, grade, total_ratio=0.0, road=c.road)
+                      if p.driver.feedforward else np.zeros(n))
+        grade_now = np.interp(t_abs, cycle.time_s, cycle.grade)
+        self.f_grade = road_load.grade_force_n(p.vehicle.mass_kg, p.environment.gravity_mps2, grade_now)
+        self.ratios = [0.0] + [float(x) for x in c.ratios]  # index = gear (0: neutral)
+        self.gb_ratios = [0.0] + [float(x) for x in p.driveline.gear_ratios]
+        self.constants = step_constants(c, dt_c)
+        self.command = step_command(c)
+        m = p.motor
+        self.drive_envelope = (m.peak_torque_nm, m.peak_power_w, m.max_speed_rad_s, c.taper_rad_s)
+        self.regen_envelope = (m.regen_peak_torque_nm, m.regen_peak_power_w, m.max_speed_rad_s, c.taper_rad_s)
+        # the gear strategy's per-step choice, and the demand it chooses for
+        self.time_s, self.shift_time_s, self.schedule = t_abs, p.gears.shift_time_s, c.schedule
+        self.standstill_mps = p.gears.standstill_kph * KPH_TO_MPS
+        self.dwell_s, self.margin_w = p.gears.min_dwell_s, p.gears.optimal_margin_w
+        self.want = strategy.shifter(self)
+        planned = strategy.planned(t_abs[:1], self.shift_time_s)
+        self.gear0 = int(planned[0]) if planned is not None and n else 1
+
+    def by_gear(self, v: float, f: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per-gear motor electrical power, feasibility and shortfall power for the driver's present
+        demand (the backward model's physics, `powertrain_point`): what the optimal strategy compares."""
+        c = self.c
+        ratios, r_w = c.ratios, c.params.vehicle.wheel_radius_m
+        pt = powertrain_point(c, np.full(ratios.shape, v), np.zeros(ratios.shape), np.full(ratios.shape, f * r_w), ratios)
+        feasible = (pt["shortfall_torque_nm"] <= SHORTFALL_TOL_NM) & ~pt["overspeed"]
+        return pt["motor_power_elec_w"], feasible, np.maximum(pt["shortfall_torque_nm"], 0.0) * v / r_w
+
+
+STEP_LOG = ("speed_mps", "pedal", "motor_speed_rad_s", "motor_torque_nm", "motor_loss_w", "driveline_loss_w",
+            "friction_brake_loss_w", "road_load_power_w", "battery_current_a", "battery_voltage_v", "battery_soc",
+            "battery_loss_w", "battery_internal_power_w", "battery_terminal_power_w", "driver_force_n",
+            "regen_refused_w", "wheel_speed_left_rad_s", "wheel_speed_right_rad_s", "motor_speed_end_rad_s", "gear",
+            "shifting", "full_pedal") + tuple("battery_" + f for f in batt.StepFlags._fields)
+"""The named columns of the step log: one row per control step (`_drive`), in this order. Powers are the
+work of their step / dt (motor and driveline speeds the step's mean); the battery's flags say which limit bound."""
+
+
+class _Run(NamedTuple):
+    log: list[tuple]  # one row of STEP_LOG per control step
+    traj: np.ndarray | None  # qpos at the start of every step and after the last
+    events: list[tuple[int, int]]  # (step, gear) of every engagement (0: the box goes to neutral)
+    e_sync: list[float]  # the synchroniser's energy [J], summed over the engagements
+    ke0: float  # kinetic energy at the start [J]
+
+
+def _gear_stepper(sim: Any, plan: _Plan, events: list, e_sync: list) -> Callable[[int, float, float, float], tuple]:
+    """The gear step of the loop: the strategy's gear; a change disengages the gearbox for the shift time
+    (a torque gap), then engages the new gear with an ideal synchroniser (its energy is booked in e_sync).
+
+    Returns step(k, t, v, f_ff) -> (engaged gear, 0 = none; the gear to come, 0 = none; time until the rotor
+    must be at that gear's speed, or the neutral spin-down time)."""
+    want, follows_plan, shift_time = plan.want, plan.strategy.follows_plan, plan.shift_time_s
+    dwell, spin_s = plan.dwell_s, plan.p.gears.neutral_spin_down_s
+    gear, next_gear, shift_until, last_shift = plan.gear0, plan.gear0, -1.0, -1e9
+
+    def step(k: int, t: float, v: float, f: float) -> tuple[int, int, float]:
+        nonlocal gear, next_gear, shift_until, last_shift
+        if shift_until >= 0.0:
+            if t >= shift_until - 1e-9:
+                e_sync[0] += sim.engage(next_gear, sync=True)
+                gear, shift_until, last_shift = next_gear, -1.0, t
+                events.append((k, gear))
+        else:
+            g = want(k, v, f)
+            if g != gear and (follows_plan or t - last_shift >= dwell):
+                if g == 0 or gear == 0 or shift_time <= 0.0:
+                    e_sync[0] += sim.engage(g, sync=True)
+                    gear, last_shift = g, t
+                    events.append((k, gear))
+                else:
+                    sim.disengage()
+                    next_gear, shift_until = g, t + shift_time
+                    events.append((k, 0))
+        if shift_until >= 0.0:
+            return 0, next_gear, shift_until - t
+        return gear, 0, spin_s
+
+    return step
+
+
+def _drive(plan: _Plan, sim: Any, record: bool, bar: Any, clock: dict[str, float]) -> _Run:
+    """The control steps: read state -> gear step -> driver -> command -> apply loads -> step -> log."""
+    p, c, n, dt, nsub = plan.p, plan.c, plan.n, plan.dt_s, plan.nsub
+    events: list[tuple[int, int]] = []
+    e_sync = [sim.engage(plan.gear0, sync=True)]
     ke0 = sim.kinetic_energy_j()
-    gear = target0
-    shift_until = -1.0
-    next_gear = gear
-    last_shift_t = -1e9
-    dwell = p.gears.min_dwell_s
-
-    # the named state, read once per control step (after the physics steps: the end of one control step
-    # is the start of the next; a synchronised engagement changes only the rotor speed, read again then)
-    read_state = sim.state_reader()
+    gear_step, command, kc = _gear_stepper(sim, plan, events, e_sync), plan.command, plan.constants
+    driver = PIDriver(PIDriverGains.from_params(p.driver))
+    driver.reset()
+    update, env, sync = driver.update, torque_limit_nm, rotor_sync_fraction
+    env_up, env_lo, regen_on, w_max = plan.drive_envelope, plan.regen_envelope, p.motor.regen_peak_torque_nm > 0, p.motor.max_speed_rad_s
+    bstate, bpar, blim, bstep = batt.BatteryState.from_soc(p.battery.soc_initial, c.battery), c.battery, c.battery_limits, batt.battery_step
+    ratios, gb_ratios, eta, r_w, j_m, q_it = plan.ratios, plan.gb_ratios, c.eta, p.vehicle.wheel_radius_m, c.inertias.motor_side_kg_m2, bpar.q_ah
+    road, absorber, v_still, f_brake_max = c.road, road_load.absorber_force_n, p.simulation.standstill_mps, kc.brake_force_max_n
+    loss_at, loss_idle = c.motor_map.loss_scalar_w, c.motor_map.loss_scalar_w(0.0, 0.0)
+    t_rel, v_ref, v_ahead, a_ref, f_ff0, f_grade = (np.asarray(x, dtype=float).tolist() for x in (
+        plan.t_rel, plan.v_ref, plan.v_ahead, plan.a_ref, plan.f_ff0, plan.f_grade))
+    read_state, step, apply_loads, qpos = sim.state_reader(), sim.step, sim.apply_loads, sim.data.qpos
+    traj = np.zeros((n + 1, sim.model.nq), dtype=np.float64) if record else None
+    rows: list[tuple] = [()] * n
     state = read_state()
-    wm_prev = state[2]
-    qpos = sim.data.qpos
-    step = sim.step
-    apply_loads = sim.apply_loads
-    bstep = batt.battery_step
-    loss_torque = driveline.loss_torque_nm
-    loss_idle = loss_at(0.0, 0.0)
-    peak_t, peak_p, w_max = mot.peak_torque_nm, mot.peak_power_w, mot.max_speed_rad_s
-    rpeak_t, rpeak_p = mot.regen_peak_torque_nm, mot.regen_peak_power_w
-    taper = c.taper_rad_s
-    regen_on = rpeak_t > 0
-    r_w2 = r_w * r_w
-    t_rel_l, v_ref_l, v_ahead_l, a_ref_l = t_rel.tolist(), v_ref.tolist(), v_ahead.tolist(), a_ref.tolist()
-    f_ff0_l, f_grade_l = np.asarray(f_ff0, dtype=float).tolist(), f_grade_now.tolist()
-    planned_l = planned.tolist() if planned is not None else None
-    q_it = bpar.q_ah
-    update = driver.update
-
-    bar = _progress(n) if progress else None
-    t_loop = _time.perf_counter()
-    cpu_loop = _time.process_time()
-    t_setup = t_loop - t_wall
-    t_mj = 0.0
+    wm_prev, t_mj, t_loop, cpu_loop = state[2], 0.0, _time.perf_counter(), _time.process_time()
     for k in range(n):
-        t = t_rel_l[k]
+        t = t_rel[k]
         v, x_m, wm, th_m, th_g, wl, wr, al, ar = state  # at the start of the step
         if traj is not None:
             traj[k] = qpos
-        # ---- gears
-        if shift_until >= 0.0:
-            if t >= shift_until - 1e-9:
-                e_sync += sim.engage(next_gear, sync=True)
-                gear = next_gear
-                shift_until = -1.0
-                last_shift_t = t
-                traj_eq.append((k, gear))
-        else:
-            if planned_l is not None:
-                want = planned_l[k]
-            elif shifter is not None:
-                want = shifter.update(v)
-            else:
-                want = _optimal_choice(optimal, c, v, f_ff0_l[k], dt_c)
-            if want != gear and (planned_l is not None or t - last_shift_t >= dwell):
-                if want == 0 or gear == 0 or shift_time <= 0.0:
-                    e_sync += sim.engage(want, sync=True)
-                    gear = want
-                    last_shift_t = t
-                    traj_eq.append((k, gear))
-                else:
-                    sim.disengage()
-                    next_gear = want
-                    shift_until = t + shift_time
-                    traj_eq.append((k, 0))
-        engaged = shift_until < 0.0 and gear > 0
-        # ---- driver
-        if engaged:
-            i_tot = ratios[gear]
-            t_up = env(wm, peak_t, peak_p, w_max, taper)
-            t_lo = env(wm, rpeak_t, rpeak_p, w_max, taper) if regen_on else 0.0
-            f_drive_max = t_up * i_tot * eta / r_w
-        else:
-            i_tot = t_up = t_lo = f_drive_max = 0.0
-        ff = f_ff0_l[k] + (j_m * i_tot * i_tot / r_w2) * a_ref_l[k]
-        pedal = update(dt_c, t, v, v_ref_l[k], v_ahead_l[k], ff, f_drive_max if f_drive_max > 1e-6 else 1e-6,
-                       f_brake_max)
-        # ---- pedal -> torques
-        refused_w = 0.0
-        if pedal >= 0.0:
-            t_m = pedal * t_up
-            t_fric = 0.0
-            full_pedal[k] = pedal >= 0.999 or (engaged and wm > w_max)
-        else:
-            t_w_dem = pedal * f_brake_max * r_w
-            if engaged and v > 0.0:
-                fade = regen_fade(v, brk)
-                t_w_regen = t_w_dem * share * fade
-                t_m = max(t_w_regen * eta / i_tot, -t_lo)
-                # battery charge acceptance: no charging at soc_max, and within the charge limits
-                p_chg_max = batt.power_limits_w(bstate.it_ah, min(bstate.i_filt_a, 0.0) - 1e-9, bpar, blim)[0]
-                # (losses only make the electrical power larger: check them only if the shaft power exceeds the limit)
-                if t_m * wm < -p_chg_max and t_m * wm + loss_at(wm, t_m) < -p_chg_max:
-                    # scale the regenerative torque back so that the electrical power fits
-                    t_m = float(c.motor_map.generating_torque_for_power_nm(
-                        np.array([wm]), np.array([-p_chg_max]), np.array([t_m]))[0])
-                t_w_mot = t_m * i_tot / eta
-            else:
-                t_m = 0.0
-                t_w_mot = 0.0
-            t_fric = min(0.0, t_w_dem - t_w_mot)
-            # the friction brakes only stop the van, never drive it backwards
-            t_fric = max(t_fric, -m_total_eq * max(v, 0.0) * r_w / dt_c)
-        if not engaged:
-            # gearbox in neutral: the motor matches the rotor to the speed the next gear will need (an EV's
-            # active synchronisation; to rest when no gear follows), so the shift itself injects or removes
-            # almost no energy: the rotor's kinetic energy goes through the motor and the battery
-            if shift_until >= 0.0:
-                w_target = ratios[next_gear] * 0.5 * (wl + wr)
-                t_left = max(shift_until - t, dt_c)
-            else:
-                w_target, t_left = 0.0, max(p.gears.neutral_spin_down_s, dt_c)
-            t_rev = j_m * (w_target - wm) / t_left
-            lim_up = env(wm, peak_t, peak_p, w_max, taper)
-            lim_lo = env(wm, rpeak_t, rpeak_p, w_max, taper) if regen_on else 0.0
-            t_m = min(max(t_rev, -lim_lo), lim_up)
-        # driveline loss torque on the gearbox output (opposes rotation)
-        if engaged and abs(wm) > 1e-6:
-            alpha = (wm - wm_prev) / dt_c
-            loss_m = loss_torque(t_m - j_m * alpha, eta)
-            tau_loss = -math.copysign(loss_m * gb_ratios[gear], wm)
-        else:
-            tau_loss = 0.0
-        # absorber: road load (+ grade) at the roller surface
-        f_abs = absorber(v, road, p.simulation.standstill_mps) + f_grade_l[k]
+        g, nxt, t_left = gear_step(k, t, v, f_ff0[k])
+        i_tot = ratios[g]
+        t_up = env(wm, *env_up) if g else 0.0
+        t_lo = env(wm, *env_lo) if g and regen_on else 0.0
+        f_max = driveline.driving_force_n(t_up, i_tot, eta, r_w)
+        ff = f_ff0[k] + vehicle.motor_side_mass_kg(j_m, i_tot, r_w) * a_ref[k]
+        pedal = update(dt, t, v, v_ref[k], v_ahead[k], ff, f_max if f_max > 1e-6 else 1e-6, f_brake_max)
+        # the battery's charge acceptance, where the motor may regenerate
+        p_chg = (batt.power_limits_w(bstate.it_ah, min(bstate.i_filt_a, 0.0) - 1e-9, bpar, blim)[0]
+                 if pedal < 0.0 and g and v > 0.0 else math.inf)
+        t_m, t_fric, tau_loss = command(kc, pedal, v, wm, (wm - wm_prev) / dt, i_tot, gb_ratios[g], t_up, t_lo, p_chg)
+        if not g:  # neutral: the motor turns the rotor to the coming gear's speed, or to rest (synchroniser)
+            t_m = j_m * (ratios[nxt] * 0.5 * (wl + wr) - wm) * sync(dt, t_left) / dt
+            t_m = min(max(t_m, -env(wm, *env_lo) if regen_on else 0.0), env(wm, *env_up))
+        f_abs = absorber(v, road, v_still) + f_grade[k]  # the dyno absorber: road load (+ grade) at the rollers
         apply_loads(t_m, tau_loss, t_fric, -f_abs)
-        # ---- step
-        if timings is not None:
-            t_mj -= _time.perf_counter()
-            step(nsub)
-            t_mj += _time.perf_counter()
-        else:
-            step(nsub)
+        t_mj -= _time.perf_counter()
+        step(nsub)
+        t_mj += _time.perf_counter()
         state = read_state()
         _, x_1, wm_1, th_m1, th_g1, wl_1, wr_1, al_1, ar_1 = state  # at the end of the step
+        # the work of every applied torque over the step (exact for a zero-order hold) and the battery
         d_m = th_m1 - th_m
-        w_mot = t_m * d_m
-        w_loss = -tau_loss * (th_g1 - th_g)
-        w_brk = -0.5 * t_fric * ((al_1 - al) + (ar_1 - ar))
-        w_road = f_abs * (x_1 - x_m)
-        wm_avg = d_m / dt_c
-        p_loss = loss_at(wm_avg, t_m) if (engaged or t_m != 0.0) else loss_idle
-        p_e = w_mot / dt_c + p_loss
-        i_a, v_t, e_v, loss_b, flags = bstep(bstate, p_e, dt_c, bpar, blim)
+        wm_avg = d_m / dt
+        p_loss = loss_at(wm_avg, t_m) if (g or t_m != 0.0) else loss_idle
+        p_e = t_m * d_m / dt + p_loss
+        i_a, v_t, e_v, loss_b, flags = bstep(bstate, p_e, dt, bpar, blim)
         p_acc = v_t * i_a
-        if p_acc > p_e + 1e-9:  # charge refused by the battery: that energy goes to the friction brakes
-            refused_w = p_acc - p_e
+        refused = p_acc - p_e if p_acc > p_e + 1e-9 else 0.0  # charge refused: it goes to the friction brakes
         wm_prev = wm
-        # ---- log
-        lg_v[k] = v
-        lg_ped[k] = pedal
-        lg_wm[k] = wm_avg
-        lg_tm[k] = t_m
-        lg_lm[k] = p_loss
-        lg_dl[k] = w_loss / dt_c
-        lg_fb[k] = w_brk / dt_c + refused_w
-        lg_rl[k] = w_road / dt_c
-        lg_bi[k] = i_a
-        lg_bv[k] = v_t
-        lg_bs[k] = 1.0 - bstate.it_ah / q_it
-        lg_bl[k] = loss_b
-        lg_bp[k] = e_v * i_a
-        lg_bt[k] = p_acc
-        lg_fd[k] = driver.force_desired_n
-        lg_rr[k] = refused_w
-        flags_log[k] = flags
-        lg_wl[k] = wl_1
-        lg_wr[k] = wr_1
-        lg_we[k] = wm_1
-        gear_log[k] = gear if engaged else 0
-        shifting_log[k] = shift_until >= 0.0
+        rows[k] = (v, pedal, wm_avg, t_m, p_loss, -tau_loss * (th_g1 - th_g) / dt,
+                   -0.5 * t_fric * ((al_1 - al) + (ar_1 - ar)) / dt + refused, f_abs * (x_1 - x_m) / dt, i_a, v_t,
+                   batt.state_of_charge(bstate.it_ah, q_it), loss_b, e_v * i_a, p_acc, driver.force_desired_n, refused,
+                   wl_1, wr_1, wm_1, g, nxt > 0, pedal >= 0.999 or (pedal >= 0.0 and g > 0 and wm > w_max), *flags)
         if bar is not None and k % 200 == 0:
             bar.update(min(200, n - k))
-    t_loop = _time.perf_counter() - t_loop
-    cpu_loop = _time.process_time() - cpu_loop
+    clock.update(loop=_time.perf_counter() - t_loop, loop_cpu=_time.process_time() - cpu_loop, mujoco=t_mj)
     if bar is not None:
         bar.close()
     if traj is not None:
-        traj[n] = sim.data.qpos
-    log = {k: np.array(col, dtype=float) for k, col in (
-        ("speed_mps", lg_v), ("pedal", lg_ped), ("motor_speed_rad_s", lg_wm), ("motor_torque_nm", lg_tm),
-        ("motor_power_mech_w", ()), ("motor_loss_w", lg_lm), ("motor_power_elec_w", ()), ("driveline_loss_w", lg_dl), ("friction_brake_loss_w", lg_fb),
-        ("road_load_power_w", lg_rl), ("battery_current_a", lg_bi), ("battery_voltage_v", lg_bv),
-        ("battery_soc", lg_bs), ("battery_loss_w", lg_bl), ("battery_internal_power_w", lg_bp),
-        ("battery_terminal_power_w", lg_bt), ("driver_force_n", lg_fd), ("regen_refused_w", lg_rr),
-        ("wheel_speed_left_rad_s", lg_wl), ("wheel_speed_right_rad_s", lg_wr), ("motor_speed_end_rad_s", lg_we))}
-    gear_log = np.array(gear_log, dtype=np.int8)
-    shifting_log = np.array(shifting_log, dtype=bool)
-    full_pedal = np.array(full_pedal, dtype=bool)
-    n_flags = len(batt.StepFlags._fields)
-    battery_flags = np.fromiter(itertools.chain.from_iterable(flags_log), dtype=bool, count=n * n_flags).reshape(n, n_flags)
-    ke1 = sim.kinetic_energy_j()
+        traj[n] = qpos
+    return _Run(rows, traj, events, e_sync, ke0)
+
+
+def _series(plan: _Plan, cycle: Cycle, rows: list[tuple], sim: Any) -> tuple[dict[str, np.ndarray], dict[str, float]]:
+    """The time series of a run from its step log (the columns of STEP_LOG), and the energy sums of the audit."""
+    p, c, n, dt_c = plan.p, plan.c, plan.n, plan.dt_s
+    table = np.array(rows, dtype=float).reshape(n, len(STEP_LOG)).T.copy()
+    log = dict(zip(STEP_LOG, table))
     # energy sums of the audit, from the per-step logs (each entry is work / dt of its step)
-    sums = {"batt": float(log["battery_internal_power_w"].sum() * dt_c),
-            "road": float(log["road_load_power_w"].sum() * dt_c),
-            "drv": float(log["driveline_loss_w"].sum() * dt_c),
-            "mot": float(log["motor_loss_w"].sum() * dt_c),
-            "bat": float(log["battery_loss_w"].sum() * dt_c),
-            "refused": float(log["regen_refused_w"].sum() * dt_c)}
+    sums = {key: float(log[col].sum() * dt_c) for key, col in (
+        ("batt", "battery_internal_power_w"), ("road", "road_load_power_w"), ("drv", "driveline_loss_w"),
+        ("mot", "motor_loss_w"), ("bat", "battery_loss_w"), ("refused", "regen_refused_w"))}
     sums["brk"] = float(log["friction_brake_loss_w"].sum() * dt_c) - sums["refused"]
-    log["motor_power_mech_w"] = log["motor_torque_nm"] * log["motor_speed_rad_s"]  # = torque x angle step / dt
-    log["motor_power_elec_w"] = log["motor_power_mech_w"] + log["motor_loss_w"]
+    mech = log["motor_torque_nm"] * log["motor_speed_rad_s"]  # = torque x angle step / dt
     # power through the tyres into the roller (dyno) or the road: road load + the change of kinetic
     # energy of what the rollers simulate (translating van + front wheels), per control step
-    m_trans = p.vehicle.mass_kg + 2.0 * c.inertias.wheel_each_kg_m2 / (r_w * r_w)
+    m_trans = vehicle.roller_simulated_mass_kg(p.vehicle.mass_kg, c.inertias.wheel_each_kg_m2, p.vehicle.wheel_radius_m)
     v_start = log["speed_mps"]
     v_end = np.append(v_start[1:], sim.vehicle_speed_mps()) if n else v_start
-    log["wheel_power_w"] = log["road_load_power_w"] + 0.5 * m_trans * (v_end**2 - v_start**2) / dt_c
-
-    series: dict[str, np.ndarray] = {"time_s": t_abs, "speed_ref_mps": v_ref}
-    series.update(log)
-    series["gear"] = gear_log.astype(int)
+    series: dict[str, np.ndarray] = {"time_s": plan.t_abs, "speed_ref_mps": plan.v_ref}
+    for name in STEP_LOG[:19]:
+        series[name] = log[name]
+        if name == "motor_torque_nm":
+            series["motor_power_mech_w"] = mech
+        elif name == "motor_loss_w":
+            series["motor_power_elec_w"] = mech + log["motor_loss_w"]
+    series["wheel_power_w"] = log["road_load_power_w"] + 0.5 * m_trans * (v_end**2 - v_start**2) / dt_c
+    series["gear"] = log["gear"].astype(int)
     if any(cycle.phase):  # the cycle phase of each control step (the label of the sample at or before it)
-        idx = np.clip(np.searchsorted(cycle.time_s, t_abs, side="right") - 1, 0, len(cycle.phase) - 1)
+        idx = np.clip(np.searchsorted(cycle.time_s, plan.t_abs, side="right") - 1, 0, len(cycle.phase) - 1)
         series["phase"] = np.asarray(cycle.phase, dtype=object)[idx]
-    series["shifting"] = shifting_log
+    series["shifting"] = log["shifting"].astype(bool)
     series["dt_s"] = np.full(n, dt_c)
-    for col, name in enumerate(batt.StepFlags._fields):
+    for name in batt.StepFlags._fields:
         if name != "soc_limit":
-            series["battery_" + name] = battery_flags[:, col]
+            series["battery_" + name] = log["battery_" + name].astype(bool)
     series["speed_kph"] = series["speed_mps"] * MPS_TO_KPH
-    summary = _summary(p, c, cycle, strategy, series, sums, ke0, ke1, e_sync, full_pedal, dt_c)
-    summary["forward"].update(timestep_s=sim.timestep_s, control_dt_s=dt_c, scene=str(scene))
-    summary["runtime_s"] = _time.perf_counter() - t_wall
-    if timings is not None:
-        timings.update(setup=t_setup, loop=t_loop, loop_cpu=cpu_loop, mujoco=t_mj, n_control_steps=n,
-                       summary=summary["runtime_s"] - t_setup - t_loop)
-    extras: dict[str, Any] = {}
-    if traj is not None:
-        extras["trajectory"] = {"time_s": np.concatenate([t_abs, [t_abs[-1] + dt_c]]) if n else t_abs,
-                                "qpos": traj, "gear_events": np.array(traj_eq, dtype=np.int64).reshape(-1, 2)}
-        extras["files"] = {"trajectory.npz": lambda path, tr=extras["trajectory"], s=series: _save_trajectory(path, tr, s)}
-    return RunResult(series=series, summary=summary, params=p, extras=extras)
+    series["full_pedal"] = log["full_pedal"].astype(bool)  # for the summary (popped there)
+    return series, sums
 
 
 def _speed_up(sim: Any) -> None:
@@ -422,34 +349,6 @@ def _progress(n: int):  # noqa: ANN202
     from twin.progress import progress_bar
 
     return progress_bar(total=n, unit="step", desc="forward", leave=False)
-
-
-def _optimal_choice(shifter: gearlib.OptimalShifter, c: Any, v: float, f_ff: float, dt_c: float) -> int:
-    """Per-gear battery power for the driver's present demand (backward physics), then the shifter."""
-    if v < 0.5 * KPH_TO_MPS:
-        return 1
-    ratios = c.ratios
-    tw = np.full(ratios.shape, f_ff * c.params.vehicle.wheel_radius_m)
-    pt = powertrain_point(c, np.full(ratios.shape, v), np.zeros(ratios.shape), tw, ratios)
-    feasible = (pt["shortfall_torque_nm"] <= 1e-6) & ~pt["overspeed"]
-    short = np.maximum(pt["shortfall_torque_nm"], 0.0) * v / c.params.vehicle.wheel_radius_m
-    return int(shifter.update(pt["motor_power_elec_w"], feasible, dt_c, shortfall_w_by_gear=short))
-
-
-def _save_trajectory(path: Path, traj: dict[str, np.ndarray], series: dict[str, np.ndarray]) -> None:
-    from twin.io import atomic_write
-
-    keep = {k: series[k] for k in ("time_s", "speed_ref_mps", "speed_mps", "gear", "motor_speed_rad_s",
-                                   "motor_torque_nm", "battery_soc", "battery_internal_power_w")}
-    if "phase" in series:
-        keep["phase"] = np.asarray(series["phase"], dtype=str)
-
-    def write(tmp: str) -> None:
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, traj_time_s=traj["time_s"], qpos=traj["qpos"].astype(np.float32),
-                                gear_events=traj["gear_events"], **{f"log_{k}": v for k, v in keep.items()})
-
-    atomic_write(path, write)
 
 
 def _summary(p: VehicleParams, c: Any, cycle: Cycle, strategy: gearlib.GearStrategy, s: dict[str, np.ndarray], sums: dict[str, float],

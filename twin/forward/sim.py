@@ -50,6 +50,7 @@ import numpy as np
 from twin import names
 from twin.config import VehicleParams
 from twin.errors import SimulationError, TwinInputError
+from twin.physics import vehicle
 from twin.physics.vehicle import rotating_inertias
 
 SPIN_BODY_MASS_KG = 1e-3
@@ -400,7 +401,7 @@ def build_model(scene_path: str | Path, params: VehicleParams, *, physics_only: 
             raise TwinInputError(f"scene '{scene}': the roller drums must have one positive radius, got "
                                  f"{radii[0]} and {radii[1]} m")
         # inertia simulation: translating mass + the two standing front wheels, at the roller surface
-        total = (m_total + 2.0 * inertias.wheel_each_kg_m2 / r_w**2) * r_roller**2
+        total = vehicle.roller_simulated_mass_kg(m_total, inertias.wheel_each_kg_m2, r_w) * r_roller**2
         roller_armature = 0.5 * total
         for joint in names.ROLLER_JOINTS:
             _set_spin_inertia(spec, joint, roller_armature)

@@ -66,3 +66,8 @@ def loss_torque_nm(input_torque_nm, eta: float):  # noqa: ANN001, ANN201 - float
 def driveline_loss_w(input_torque_nm: ArrayLike, motor_speed: ArrayLike, eta: float) -> np.ndarray:
     """Power lost in gearbox and final drive, P = L(T_gb) omega_m = T_gb omega_m - T_w omega_w >= 0 [W]."""
     return loss_torque_nm(np.asarray(input_torque_nm, dtype=float), eta) * np.asarray(motor_speed, dtype=float)
+
+
+def driving_force_n(motor_torque_nm, ratio, eta: float, wheel_radius_m: float):  # noqa: ANN001, ANN201
+    """Tractive force at the road from a motor torque through a gear: F = T i eta / r [N] (float or array)."""
+    return motor_torque_nm * ratio * eta / wheel_radius_m

@@ -106,3 +106,14 @@ def gradability_rad(p: VehicleParams, power_w: ArrayLike, speed_mps: ArrayLike, 
              * np.asarray(accel_mps2, dtype=float) / g)
         out = np.arcsin(np.clip(x, -1.0, 1.0))
     return np.where(v > 0.0, out, np.nan)
+
+
+def motor_side_mass_kg(motor_side_kg_m2: float, total_ratio, wheel_radius_m: float):  # noqa: ANN001, ANN201
+    """The motor-side inertia seen at the wheels as a translating mass, J_m i^2 / r^2 [kg] (float or array)."""
+    return motor_side_kg_m2 * total_ratio * total_ratio / (wheel_radius_m * wheel_radius_m)
+
+
+def roller_simulated_mass_kg(mass_kg: float, wheel_each_kg_m2: float, wheel_radius_m: float) -> float:
+    """What a 2WD dyno's rollers simulate at their surface: the translating van and the two front wheels,
+    which stand still on the dyno, m + 2 J_wheel / r^2 [kg] (`twin.forward.sim`'s inertia simulation)."""
+    return mass_kg + 2.0 * wheel_each_kg_m2 / wheel_radius_m**2

@@ -5,7 +5,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from twin.errors import TwinInputError
-from twin.render.gl import _first_line
+from twin.io import TRAJECTORY_LOG_KEYS
 
 
 # ------------------------------------------------------------------------------------------------
@@ -35,8 +35,7 @@ class RunRecord:
     scene: str | None = None
     vehicle: str = ""
 
-    LOG_KEYS = ("time_s", "speed_ref_mps", "speed_mps", "gear", "motor_speed_rad_s", "motor_torque_nm",
-                "battery_soc", "battery_internal_power_w")
+    LOG_KEYS = TRAJECTORY_LOG_KEYS  # the log columns a trajectory.npz keeps (`twin.io.save_trajectory`)
 
     @property
     def start_s(self) -> float:
@@ -76,25 +75,11 @@ class RunRecord:
         Raises:
             TwinInputError: the file is missing, unreadable or lacks traj_time_s / qpos.
         """
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                data = {k: z[k] for k in z.files}
-        except FileNotFoundError:
-            raise TwinInputError(f"'{path}' does not exist") from None
-        except Exception as exc:  # noqa: BLE001 - truncated or foreign file: zipfile, zlib, numpy format errors
-            raise TwinInputError(f"'{path}' is not a readable trajectory file ({_first_line(exc)})") from None
-        for key in ("traj_time_s", "qpos"):
-            if key not in data:
-                raise TwinInputError(f"'{path}' has no '{key}' array (not a twin trajectory)")
+        from twin.io import read_trajectory
+
+        data = read_trajectory(path)
         t, q = data["traj_time_s"], data["qpos"]
-        for key, arr in (("traj_time_s", t), ("qpos", q)):
-            if arr.dtype.kind not in "fiu" or not np.all(np.isfinite(arr)):
-                raise TwinInputError(f"'{path}': '{key}' must hold finite numbers, got {arr.dtype} data")
-        if q.ndim != 2 or q.shape[0] != t.shape[0] or t.shape[0] < 1:
-            raise TwinInputError(f"'{path}': qpos {q.shape} does not match traj_time_s {t.shape}")
         log = {k[4:]: v for k, v in data.items() if k.startswith("log_")}
-        if "phase" in log:
-            log["phase"] = log["phase"].astype(str)
         s = summary or {}
         return cls(traj_time_s=np.asarray(t, dtype=float), qpos=q, log=log, cycle=str(s.get("cycle", "")),
                    final_ratio=s.get("final_ratio"), scene=s.get("forward", {}).get("scene", s.get("scene")), vehicle=vehicle)
