@@ -231,32 +231,43 @@ def step_constants(c: Components, dt_s: float) -> StepConstants:
                          motor_side_kg_m2=c.inertias.motor_side_kg_m2, dt_s=float(dt_s), braking=p.braking)
 
 
-def _step_equations(maximum: Callable, minimum: Callable, copysign: Callable, fade: Callable,
-                    loss_torque: Callable, charge_limited: Callable) -> SimpleNamespace:
-    """The control step's equations on the given functions (builtins and `math` for floats, numpy for
-    arrays); the branches are `maximum`, `minimum` and products with conditions, never `if`."""
+def _step_equations(k: StepConstants, maximum: Callable, minimum: Callable, copysign: Callable, fade: Callable,
+                    loss_torque: Callable, charge_limited: Callable, when_braking: Callable) -> SimpleNamespace:
+    """The control step's equations for one van on the given functions (builtins and `math` for floats, numpy
+    for arrays): the branches are `maximum`, `minimum` and products with conditions, never `if`.
+    `when_braking(pedal, braking, ...)` evaluates the braking terms; they are zero wherever the pedal is not
+    braking, and the float form skips them there."""
+    eta, share, j_m = k.eta, k.regen_share, k.motor_side_kg_m2
+    brake_torque_max_nm = k.brake_force_max_n * k.wheel_radius_m
+    stop_nm_per_mps = k.m_stop_kg * k.wheel_radius_m / k.dt_s
 
-    def command(k: StepConstants, pedal, v, wm, alpha, ratio, gb_ratio, t_up, t_lo, p_charge_max):  # noqa: ANN001, ANN202
-        engaged = ratio > 0.0
+    def braking(pedal, v, wm, ratio, inv_ratio, t_lo, p_charge_max):  # noqa: ANN001, ANN202
         # braking demand at the wheels (<= 0): the share x fade offered to regeneration, through the driveline
         # (T_w eta / i), within the generating envelope and the battery's charge acceptance
-        t_w_dem = minimum(pedal, 0.0) * k.brake_force_max_n * k.wheel_radius_m
-        t_w_regen = t_w_dem * k.regen_share * (fade(v, k.braking) * (v > 0.0))
-        t_m_regen = maximum(t_w_regen * k.eta / maximum(ratio, 1e-9) * engaged, -t_lo)
-        t_m_regen = charge_limited(wm, t_m_regen, p_charge_max)
-        # accelerator: the fraction of the motoring envelope; friction brakes: the rest of the braking demand
-        t_m = maximum(pedal, 0.0) * t_up + t_m_regen
-        t_w_mot = t_m_regen * ratio / k.eta
-        t_fric = minimum(0.0, t_w_dem - t_w_mot)
-        # the friction brakes only stop the van, never drive it backwards
-        t_fric = maximum(t_fric, -k.m_stop_kg * maximum(v, 0.0) * k.wheel_radius_m / k.dt_s)
-        # driveline loss torque on the gearbox output, opposing the rotation (on the torque the motor side
-        # sends into the gearbox: the motor's less its rotor's inertia torque)
-        spinning = engaged & (abs(wm) > 1e-6)
-        t_loss = -copysign(loss_torque(t_m - k.motor_side_kg_m2 * alpha, k.eta) * gb_ratio, wm) * spinning
+        t_w_dem = minimum(pedal, 0.0) * brake_torque_max_nm
+        t_m = maximum(t_w_dem * share * (fade(v) * (v > 0.0)) * eta * inv_ratio, -t_lo)
+        t_m = charge_limited(wm, t_m, p_charge_max)
+        # the friction brakes take the rest, and only stop the van, never drive it backwards
+        t_fric = maximum(minimum(0.0, t_w_dem - t_m * ratio / eta), -stop_nm_per_mps * maximum(v, 0.0))
+        return t_m, t_fric
+
+    def command(pedal, v, wm, alpha, ratio, inv_ratio, gb_ratio, t_up, t_lo, p_charge_max):  # noqa: ANN001, ANN202
+        t_regen, t_fric = when_braking(pedal, braking, v, wm, ratio, inv_ratio, t_lo, p_charge_max)
+        t_m = maximum(pedal, 0.0) * t_up + t_regen  # the accelerator: its fraction of the motoring envelope
+        # driveline loss torque on the gearbox output, opposing the rotation, on the torque the motor side
+        # sends into the gearbox (the motor's less its rotor's inertia torque); 0 in neutral (gb_ratio 0)
+        t_loss = -copysign(loss_torque(t_m - j_m * alpha, eta) * gb_ratio, wm) * (abs(wm) > 1e-6)
         return t_m, t_fric, t_loss
 
-    return SimpleNamespace(command=command)
+    return SimpleNamespace(command=command, braking=braking)
+
+
+def _when_braking_float(pedal: float, braking: Callable, *args: float) -> tuple[float, float]:
+    return braking(pedal, *args) if pedal < 0.0 else (0.0, 0.0)
+
+
+def _when_braking_array(pedal: np.ndarray, braking: Callable, *args: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return braking(pedal, *args)
 
 
 def _charge_limited_float(motor_map: Any) -> Callable:
@@ -285,23 +296,25 @@ def _charge_limited_array(motor_map: Any) -> Callable:
     return charge_limited
 
 
-def step_command(c: Components, array: bool = False) -> Callable:
-    """The forward model's control step for one van, on floats (default) or arrays:
+def step_command(c: Components, dt_s: float, array: bool = False) -> Callable:
+    """The forward model's control step for one van and control step `dt_s`, on floats (default) or arrays:
 
-        command(k, pedal, speed_mps, motor_speed_rad_s, motor_accel_rad_s2, ratio, gearbox_ratio,
+        command(pedal, speed_mps, motor_speed_rad_s, motor_accel_rad_s2, ratio, inverse_ratio, gearbox_ratio,
                 drive_limit_nm, regen_limit_nm, charge_limit_w) -> (motor_nm, friction_nm, loss_nm)
 
-    `k` = `step_constants(c, dt)`; `ratio` the engaged gear's overall ratio (0: neutral), `gearbox_ratio` its
-    gearbox ratio (the loss torque acts on the gearbox output); the limits are the motoring and generating
-    envelopes at the motor speed (magnitudes, 0 in neutral) and the battery's charge acceptance [W, >= 0].
-    Returns the motor torque (accelerator: the pedal's fraction of the envelope; brake: regeneration first,
-    `twin.physics.braking`), the friction torque at the wheels (<= 0, never beyond stopping the van within
-    the step) and the driveline loss torque on the gearbox output (`twin.physics.driveline`).
+    `ratio` is the engaged gear's overall ratio and `inverse_ratio` its inverse (both 0 in neutral),
+    `gearbox_ratio` its gearbox ratio (the loss torque acts on the gearbox output); the limits are the
+    motoring and generating envelopes at the motor speed (magnitudes) and the battery's charge acceptance
+    [W, >= 0; inf: none]. Returns the motor torque (accelerator: the pedal's fraction of the envelope;
+    brake: regeneration first, `twin.physics.braking`), the friction torque at the wheels (<= 0, never beyond
+    stopping the van within the step) and the driveline loss torque on the gearbox output
+    (`twin.physics.driveline`).
     """
+    k = step_constants(c, dt_s)
     if array:
-        eq = _step_equations(np.maximum, np.minimum, np.copysign, braking.regen_fade, driveline.loss_torque_nm,
-                             _charge_limited_array(c.motor_map))
+        eq = _step_equations(k, np.maximum, np.minimum, np.copysign, braking.regen_fade_of(c.params.braking),
+                             driveline.loss_torque_nm, _charge_limited_array(c.motor_map), _when_braking_array)
     else:
-        eq = _step_equations(max, min, math.copysign, braking.regen_fade, driveline.loss_torque_nm,
-                             _charge_limited_float(c.motor_map))
+        eq = _step_equations(k, max, min, math.copysign, braking.regen_fade_of(c.params.braking, array=False),
+                             driveline.loss_torque_nm, _charge_limited_float(c.motor_map), _when_braking_float)
     return eq.command

@@ -151,8 +151,9 @@ class _Plan:
         self.f_grade = road_load.grade_force_n(p.vehicle.mass_kg, p.environment.gravity_mps2, grade_now)
         self.ratios = [0.0] + [float(x) for x in c.ratios]  # index = gear (0: neutral)
         self.gb_ratios = [0.0] + [float(x) for x in p.driveline.gear_ratios]
-        self.constants = step_constants(c, dt_c)
-        self.command = step_command(c)
+        self.inv_ratios = [0.0] + [1.0 / float(x) for x in c.ratios]
+        self.brake_force_max_n = step_constants(c, dt_c).brake_force_max_n
+        self.command = step_command(c, dt_c)
         m = p.motor
         self.drive_envelope = (m.peak_torque_nm, m.peak_power_w, m.max_speed_rad_s, c.taper_rad_s)
         self.regen_envelope = (m.regen_peak_torque_nm, m.regen_peak_power_w, m.max_speed_rad_s, c.taper_rad_s)
@@ -232,14 +233,16 @@ def _drive(plan: _Plan, sim: Any, record: bool, bar: Any, clock: dict[str, float
     events: list[tuple[int, int]] = []
     e_sync = [sim.engage(plan.gear0, sync=True)]
     ke0 = sim.kinetic_energy_j()
-    gear_step, command, kc = _gear_stepper(sim, plan, events, e_sync), plan.command, plan.constants
+    gear_step, command = _gear_stepper(sim, plan, events, e_sync), plan.command
     driver = PIDriver(PIDriverGains.from_params(p.driver))
     driver.reset()
     update, env, sync = driver.update, torque_limit_nm, rotor_sync_fraction
+    force_of, mass_of, soc_of, charge_of = (driveline.driving_force_n, vehicle.motor_side_mass_kg, batt.state_of_charge,
+                                            batt.power_limits_w)
     env_up, env_lo, regen_on, w_max = plan.drive_envelope, plan.regen_envelope, p.motor.regen_peak_torque_nm > 0, p.motor.max_speed_rad_s
     bstate, bpar, blim, bstep = batt.BatteryState.from_soc(p.battery.soc_initial, c.battery), c.battery, c.battery_limits, batt.battery_step
-    ratios, gb_ratios, eta, r_w, j_m, q_it = plan.ratios, plan.gb_ratios, c.eta, p.vehicle.wheel_radius_m, c.inertias.motor_side_kg_m2, bpar.q_ah
-    road, absorber, v_still, f_brake_max = c.road, road_load.absorber_force_n, p.simulation.standstill_mps, kc.brake_force_max_n
+    ratios, inv_ratios, gb_ratios, eta, r_w, j_m, q_it = plan.ratios, plan.inv_ratios, plan.gb_ratios, c.eta, p.vehicle.wheel_radius_m, c.inertias.motor_side_kg_m2, bpar.q_ah
+    road, absorber, v_still, f_brake_max = c.road, road_load.absorber_force_n, p.simulation.standstill_mps, plan.brake_force_max_n
     loss_at, loss_idle = c.motor_map.loss_scalar_w, c.motor_map.loss_scalar_w(0.0, 0.0)
     t_rel, v_ref, v_ahead, a_ref, f_ff0, f_grade = (np.asarray(x, dtype=float).tolist() for x in (
         plan.t_rel, plan.v_ref, plan.v_ahead, plan.a_ref, plan.f_ff0, plan.f_grade))
@@ -257,13 +260,14 @@ def _drive(plan: _Plan, sim: Any, record: bool, bar: Any, clock: dict[str, float
         i_tot = ratios[g]
         t_up = env(wm, *env_up) if g else 0.0
         t_lo = env(wm, *env_lo) if g and regen_on else 0.0
-        f_max = driveline.driving_force_n(t_up, i_tot, eta, r_w)
-        ff = f_ff0[k] + vehicle.motor_side_mass_kg(j_m, i_tot, r_w) * a_ref[k]
+        f_max = force_of(t_up, i_tot, eta, r_w)
+        ff = f_ff0[k] + mass_of(j_m, i_tot, r_w) * a_ref[k]
         pedal = update(dt, t, v, v_ref[k], v_ahead[k], ff, f_max if f_max > 1e-6 else 1e-6, f_brake_max)
         # the battery's charge acceptance, where the motor may regenerate
-        p_chg = (batt.power_limits_w(bstate.it_ah, min(bstate.i_filt_a, 0.0) - 1e-9, bpar, blim)[0]
+        p_chg = (charge_of(bstate.it_ah, min(bstate.i_filt_a, 0.0) - 1e-9, bpar, blim)[0]
                  if pedal < 0.0 and g and v > 0.0 else math.inf)
-        t_m, t_fric, tau_loss = command(kc, pedal, v, wm, (wm - wm_prev) / dt, i_tot, gb_ratios[g], t_up, t_lo, p_chg)
+        t_m, t_fric, tau_loss = command(pedal, v, wm, (wm - wm_prev) / dt, i_tot, inv_ratios[g], gb_ratios[g], t_up,
+                                        t_lo, p_chg)
         if not g:  # neutral: the motor turns the rotor to the coming gear's speed, or to rest (synchroniser)
             t_m = j_m * (ratios[nxt] * 0.5 * (wl + wr) - wm) * sync(dt, t_left) / dt
             t_m = min(max(t_m, -env(wm, *env_lo) if regen_on else 0.0), env(wm, *env_up))
@@ -285,7 +289,7 @@ def _drive(plan: _Plan, sim: Any, record: bool, bar: Any, clock: dict[str, float
         wm_prev = wm
         rows[k] = (v, pedal, wm_avg, t_m, p_loss, -tau_loss * (th_g1 - th_g) / dt,
                    -0.5 * t_fric * ((al_1 - al) + (ar_1 - ar)) / dt + refused, f_abs * (x_1 - x_m) / dt, i_a, v_t,
-                   batt.state_of_charge(bstate.it_ah, q_it), loss_b, e_v * i_a, p_acc, driver.force_desired_n, refused,
+                   soc_of(bstate.it_ah, q_it), loss_b, e_v * i_a, p_acc, driver.force_desired_n, refused,
                    wl_1, wr_1, wm_1, g, nxt > 0, pedal >= 0.999 or (pedal >= 0.0 and g > 0 and wm > w_max), *flags)
         if bar is not None and k % 200 == 0:
             bar.update(min(200, n - k))

@@ -8,6 +8,8 @@ van to a stop); the motor's generating envelope and the battery's charge accepta
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -15,17 +17,29 @@ from twin.config import Braking
 from twin.units import MPS_TO_KPH
 
 
+def regen_fade_of(b: Braking, array: bool = True) -> Callable:
+    """The fade of `regen_fade` for one brake setting, as a function of the speed alone: on floats
+    (`array` False: the forward model's step loop, with the speeds taken out of km/h once) or arrays."""
+    v1, v0 = b.regen_fade_start_kph / MPS_TO_KPH, b.regen_fade_end_kph / MPS_TO_KPH
+    if not array:
+        if v1 <= v0:
+            return lambda v: float(v >= v0)
+        span = v1 - v0
+        return lambda v: min(1.0, max(0.0, (v - v0) / span))
+
+    def fade(speed_mps: ArrayLike) -> np.ndarray:
+        v = np.asarray(speed_mps, dtype=float)
+        if v1 <= v0:
+            return (v >= v0).astype(float)
+        return np.minimum(np.maximum((v - v0) / (v1 - v0), 0.0), 1.0)
+
+    return fade
+
+
 def regen_fade(speed_mps: float | np.ndarray, b: Braking) -> float | np.ndarray:
     """Fraction (0..1) of the regenerative braking still available at this speed: 1 above the fade's
-    start speed, 0 below its end speed, linear between. The one equation for floats (the forward
-    model's step loop gets a float back) and arrays (the backward model's traces)."""
-    v1, v0 = b.regen_fade_start_kph / MPS_TO_KPH, b.regen_fade_end_kph / MPS_TO_KPH
-    if isinstance(speed_mps, float):
-        return min(1.0, max(0.0, (speed_mps - v0) / (v1 - v0))) if v1 > v0 else float(speed_mps >= v0)
-    v = np.asarray(speed_mps, dtype=float)
-    if v1 <= v0:
-        return (v >= v0).astype(float)
-    return np.minimum(np.maximum((v - v0) / (v1 - v0), 0.0), 1.0)
+    start speed, 0 below its end speed, linear between (floats give a float, arrays an array)."""
+    return regen_fade_of(b, array=not isinstance(speed_mps, float))(speed_mps)
 
 
 def regen_target_wheel_torque_nm(wheel_torque_nm: ArrayLike, speed_mps: ArrayLike, b: Braking) -> np.ndarray:
