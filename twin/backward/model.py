@@ -36,7 +36,8 @@ from twin.config import VehicleParams
 from twin.cycles import Cycle
 from twin.errors import TwinInputError
 from twin.physics import braking, driveline, road_load, vehicle
-from twin.powertrain import SHORTFALL_TOL_NM, powertrain_point, wheel_force_demand_n, with_motor_torque
+from twin.powertrain import (SHORTFALL_TOL_NM, powertrain_point, rotor_sync_fraction, wheel_force_demand_n,
+                             with_motor_torque)
 from twin.results import RunResult, cannot_follow, energy_audit, make_summary
 from twin.backward.arrays import Picked, intervals, rows_view
 from twin.backward.gear_choice import select_gears
@@ -73,6 +74,9 @@ def _rotor_speeds(speeds_mps: np.ndarray, ratio: np.ndarray, r_m: float, dt_s: n
       each interval, i.e. w_end = w_start max(0, 1 - dt / spin_down_s) (at rest after one 1-s
       interval).
 
+    Both are `twin.powertrain.rotor_sync_fraction`, the law the forward model's motor follows, applied
+    interval after interval.
+
     (Stopping the rotor in every neutral interval instead would, at a 50-ms step, spin it down and up
     again within one step each across a 0.5-s shift, beyond the motor's envelope.)
     """
@@ -96,11 +100,15 @@ def _rotor_speeds(speeds_mps: np.ndarray, ratio: np.ndarray, r_m: float, dt_s: n
             edges = np.diff(np.concatenate([[0], neutral2[row].astype(np.int8), [0]]))
             for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):  # neutral on [a, b)
                 w0 = float(w_end2[row, a - 1]) if a > 0 else 0.0  # where the last gear left the rotor
-                if b < n and tt[b] - tt[a] <= shift_time_s + 1e-9:  # a shift's gap: synchronise
-                    w1 = speeds2[row, b] / r_m * ratio2[row, b]
-                    w_end2[row, a:b] = w0 + (w1 - w0) * (tt[a + 1:b + 1] - tt[a]) / (tt[b] - tt[a])
-                elif w0 != 0.0:  # no gear to come: spin down
-                    w_end2[row, a:b] = w0 * np.cumprod(np.maximum(0.0, 1.0 - dt_n[a:b] / spin_s))
+                if b < n and tt[b] - tt[a] <= shift_time_s + 1e-9:  # a shift's gap: the next gear's speed at its end
+                    w1, left = speeds2[row, b] / r_m * ratio2[row, b], tt[b] - tt[a:b]
+                elif w0 != 0.0:  # no gear to come: to rest
+                    w1, left = 0.0, spin_s
+                else:
+                    continue
+                # the synchroniser's law step after step: each interval closes the fraction f of the gap
+                # to the target, so the gap left is the product of (1 - f)
+                w_end2[row, a:b] = w1 + (w0 - w1) * np.cumprod(1.0 - rotor_sync_fraction(dt_n[a:b], left))
     w_start = np.concatenate([speeds_mps[..., :1] / r_m * ratio[..., :1], w_end[..., :-1]], axis=-1)
     return w_start, w_end, dt_s
 
@@ -346,7 +354,7 @@ def _summaries(c: Components, cycle: Cycle, pt: dict[str, np.ndarray], strategy:
     return out
 
 
-def run_backward(params: VehicleParams, cycle: Cycle, gear_strategy: str | None = None,
+def run_backward(params: VehicleParams, cycle: Cycle, gear_strategy: str | gearlib.GearStrategy | None = None,
                  repair: bool = True, gears: np.ndarray | None = None,
                  regen_scale: np.ndarray | None = None) -> RunResult:
     """Run the backward model on one cycle.
@@ -354,7 +362,8 @@ def run_backward(params: VehicleParams, cycle: Cycle, gear_strategy: str | None 
     Args:
         params: validated parameters (final ratio included).
         cycle: the speed trace.
-        gear_strategy: 'auto', 'nedc', 'schedule', 'optimal' or 'fixed:N'; None = the parameter file's.
+        gear_strategy: 'auto', 'nedc', 'schedule', 'optimal' or 'fixed:N', or a parsed strategy (`twin.gears`);
+            None = the parameter file's.
         repair: where the van cannot follow the trace, drive it at full power until it is back on it
             (default); False keeps the reference trace and caps the motor torque (the energy is then
             that of a van that does not exist, kept for comparison).
@@ -391,7 +400,7 @@ working arrays stay in the CPU cache; the block sizes measured are in docs/PERFO
 
 
 def sweep_backward(params: VehicleParams, cycle: Cycle, final_ratios: np.ndarray,
-                   gear_strategy: str | None = None, repair: bool = True) -> list[dict[str, Any]]:
+                   gear_strategy: str | gearlib.GearStrategy | None = None, repair: bool = True) -> list[dict[str, Any]]:
     """Backward summaries for many final ratios at once, vectorised across the ratios."""
     fr = np.asarray(final_ratios, dtype=float).ravel()
     if fr.size == 0 or not np.all(np.isfinite(fr)) or np.any(fr <= 0):

@@ -28,6 +28,7 @@ import numpy as np
 from twin.backward import cycle_intervals, run_backward
 from twin.config import VehicleParams
 from twin.cycles import Cycle
+from twin.gears import GearStrategy, resolve_strategy
 from twin.physics.braking import regen_fade
 from twin.results import RunResult
 from twin.units import J_TO_WH, MPS_TO_KPH
@@ -48,10 +49,11 @@ def _driven_cycle(forward: RunResult, cycle: Cycle) -> Cycle:
 
 
 def run_compare(params: VehicleParams, cycle: Cycle, scene: str | Path = "scenes/dyno.xml",
-                gear_strategy: str | None = None) -> dict[str, Any]:
+                gear_strategy: str | GearStrategy | None = None) -> dict[str, Any]:
     """Both models on `cycle`, the attribution table and aligned series for plotting."""
     from twin.forward import run_forward
 
+    gear_strategy = resolve_strategy(params, cycle, gear_strategy)  # parsed once: the driven trace keeps the cycle's gears
     fwd = run_forward(params, cycle, scene, gear_strategy, record_trajectory=False)
     b0 = run_backward(params, cycle, gear_strategy)
     driven = _driven_cycle(fwd, cycle)

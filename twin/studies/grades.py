@@ -37,6 +37,7 @@ from twin.components import build_components
 from twin.config import VehicleParams
 from twin.cycles import Cycle
 from twin.errors import TwinInputError
+from twin.gears import GearStrategy, resolve_strategy
 from twin.physics import road_load, vehicle
 from twin.studies import DEFAULT_SCENE, check_model, describe, new_figure, rows_to_csv, run_model
 
@@ -200,7 +201,8 @@ def _run_profiles(model: str, params: VehicleParams, cycle: Cycle, final_ratios:
 
 
 def run_grades(params: VehicleParams, cycle: Cycle, final_ratios: Sequence[float], n_profiles: int = 80,
-               seed: int = 1, generator: str = "paper", model: str = "backward", gear_strategy: str | None = None,
+               seed: int = 1, generator: str = "paper", model: str = "backward",
+               gear_strategy: str | GearStrategy | None = None,
                scene: str = DEFAULT_SCENE, executor: Any = None, rms_grade: float = 0.02,
                corr_length_m: float = 300.0, net_climb: float | None = None,
                keep_profiles: bool = False) -> dict[str, Any]:
@@ -231,6 +233,7 @@ def run_grades(params: VehicleParams, cycle: Cycle, final_ratios: Sequence[float
     frs = [float(x) for x in final_ratios]
     if not frs:
         raise TwinInputError("the grade study needs at least one final ratio")
+    gear_strategy = resolve_strategy(params, cycle, gear_strategy)  # parsed once; the graded cycles keep its gears
     grades, limit = make_profiles(params, cycle, frs, n_profiles, seed, generator, gear_strategy, rms_grade,
                                   corr_length_m, net_climb)
     if executor is None:

@@ -35,6 +35,7 @@ import numpy as np
 from twin.config import VehicleParams, apply_overrides
 from twin.cycles import Cycle
 from twin.errors import TwinInputError
+from twin.gears import GearStrategy, resolve_strategy
 from twin.results import PACK_SOC_TOL, pack_end_flags
 from twin.studies import DEFAULT_SCENE, check_model, new_figure, rows_to_csv, run_model
 from twin.units import J_TO_WH
@@ -48,7 +49,8 @@ SOC_TOL = PACK_SOC_TOL
 battery_end_flags = pack_end_flags  # the one definition of where the pack stops the van (twin.results)
 
 
-def run_range(params: VehicleParams, cycle: Cycle, model: str = "backward", gear_strategy: str | None = None,
+def run_range(params: VehicleParams, cycle: Cycle, model: str = "backward",
+              gear_strategy: str | GearStrategy | None = None,
               scene: str = DEFAULT_SCENE, max_repetitions: int = 500) -> dict[str, Any]:
     """Repeat `cycle` from `battery.soc_initial` until the battery stops the van.
 
@@ -71,6 +73,7 @@ def run_range(params: VehicleParams, cycle: Cycle, model: str = "backward", gear
     dist_km = e_term = e_cells = 0.0
     reason, t_end, partial_km = "max repetitions reached", None, 0.0
     strategy = None
+    gear_strategy = resolve_strategy(params, cycle, gear_strategy)  # parsed once for every repetition
     for n in range(1, int(max_repetitions) + 1):
         p = params if n == 1 else apply_overrides(params, [f"battery.soc_initial={soc!r}"])
         res = run_model(model, p, cycle, gear_strategy, scene)

@@ -21,6 +21,7 @@ from twin import __version__
 from twin.backward import run_backward
 from twin.config import StudyFigures, VehicleParams, load_study_figures
 from twin.cycles import load_cycle
+from twin.gears import resolve_strategy
 from twin.studies import grades, lab_cycles, range_test, steady, sweep, topspeed
 from twin.units import J_TO_WH
 
@@ -60,7 +61,8 @@ def cycle_pairs(params: VehicleParams, gear_strategy: str | None = None) -> dict
     out = {}
     for name in CYCLES:
         cyc = load_cycle(name)
-        runs = {fr: run_backward(params.with_final_ratio(fr), cyc, gear_strategy) for fr in RATIOS}
+        strategy = resolve_strategy(params, cyc, gear_strategy)  # parsed once per cycle
+        runs = {fr: run_backward(params.with_final_ratio(fr), cyc, strategy) for fr in RATIOS}
         both = np.ones(len(cyc) - 1, dtype=bool)
         for r in runs.values():
             both &= ~np.asarray(r.series["infeasible"], dtype=bool)

@@ -130,7 +130,7 @@ def run_sweep(params: VehicleParams, cycles: Sequence[Cycle], final_ratios: Sequ
     strategies: dict[str, str] = {}
     if model == "backward":
         for cyc in cycles:
-            summaries = sweep_backward(params, cyc, np.asarray(frs), gear_strategy)
+            summaries = sweep_backward(params, cyc, np.asarray(frs), resolve_strategy(params, cyc, gear_strategy))
             for s in summaries:  # the vectorised path skips run_model: the same audit rule here
                 require_audit(s)
             per_cycle[cyc.name] = [point_from_summary(s, fr) for s, fr in zip(summaries, frs)]
@@ -139,11 +139,12 @@ def run_sweep(params: VehicleParams, cycles: Sequence[Cycle], final_ratios: Sequ
         from twin.executor import LocalExecutor
 
         ex = executor if executor is not None else LocalExecutor(desc="sweep")
-        tasks = [(model, params, cyc, fr, gear_strategy, scene) for cyc in cycles for fr in frs]
+        strategy_of = {cyc.name: resolve_strategy(params, cyc, gear_strategy) for cyc in cycles}  # parsed once per cycle
+        tasks = [(model, params, cyc, fr, strategy_of[cyc.name], scene) for cyc in cycles for fr in frs]
         flat = ex.map(_forward_point, tasks)
         for k, cyc in enumerate(cycles):
             per_cycle[cyc.name] = flat[k * len(frs):(k + 1) * len(frs)]
-            strategies[cyc.name] = str(resolve_strategy(params, cyc, gear_strategy))  # 'auto' resolved, as above
+            strategies[cyc.name] = str(strategy_of[cyc.name])  # 'auto' resolved, as above
     out_cycles = {}
     for cyc in cycles:
         pts = per_cycle[cyc.name]
