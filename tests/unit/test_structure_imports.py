@@ -2,7 +2,9 @@
 
 - no import cycle between modules of `twin` and `controllers`;
 - the forward model's modules never import the backward model's, and vice versa;
-- no hand-written km/h factor (3.6 or 12.96 in a product or quotient) outside twin/units.py.
+- no hand-written km/h factor (3.6 or 12.96 in a product or quotient) outside twin/units.py;
+- no import circle even through type-hint imports; no `isinstance` on a gear strategy outside twin/gears/;
+  the forward model's step loop (and `run_forward`) under 80 lines.
 
 Imports inside functions count (they run too, only later), except those under `if TYPE_CHECKING:`.
 An import names the module it loads: `from twin import io` is an edge to `twin.io`, `from twin.io import
@@ -46,13 +48,13 @@ def _is_type_checking_block(node: ast.AST) -> bool:
         or (isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING"))
 
 
-def _runtime_nodes(tree: ast.AST) -> Iterator[ast.AST]:
-    """Every node of the tree except the bodies of `if TYPE_CHECKING:` blocks."""
+def _runtime_nodes(tree: ast.AST, type_checking: bool = False) -> Iterator[ast.AST]:
+    """Every node of the tree except the bodies of `if TYPE_CHECKING:` blocks (with them: `type_checking`)."""
     stack = [tree]
     while stack:
         node = stack.pop()
         yield node
-        if _is_type_checking_block(node):
+        if _is_type_checking_block(node) and not type_checking:
             stack.extend(node.orelse)
             continue
         stack.extend(ast.iter_child_nodes(node))
@@ -67,12 +69,13 @@ def _known(name: str) -> str | None:
     return None
 
 
-def imports_of(module: str, source: str) -> set[str]:
-    """The modules of the packages that `module` (given by its source) imports."""
+def imports_of(module: str, source: str, type_checking: bool = False) -> set[str]:
+    """The modules of the packages that `module` (given by its source) imports (`type_checking`: also those
+    under `if TYPE_CHECKING:`)."""
     is_pkg = MODULES[module].name == "__init__.py"
     package = module if is_pkg else module.rpartition(".")[0]
     found: set[str] = set()
-    for node in _runtime_nodes(ast.parse(source)):
+    for node in _runtime_nodes(ast.parse(source), type_checking):
         if isinstance(node, ast.Import):
             found.update(m for m in (_known(a.name) for a in node.names) if m)
         elif isinstance(node, ast.ImportFrom):
@@ -277,3 +280,73 @@ def test_regen_fade_is_one_equation_for_floats_and_arrays() -> None:
     assert [regen_fade(float(x), b) for x in v] == arr.tolist()
     mid = 0.5 * (b.regen_fade_start_kph + b.regen_fade_end_kph) * KPH_TO_MPS
     assert regen_fade(mid, b) == pytest.approx(0.5, abs=1e-12)
+
+
+# ----------------------------------------------------------------------------------------------- issue 19: layers
+
+
+def test_no_import_cycles_even_through_type_hints() -> None:
+    """Not even the imports made for type hints alone (`if TYPE_CHECKING:`) close a circle: the prescribed gear
+    tables are the cycles' data (`twin.cycles.prescribed`), and `twin.gears` reads them, not the reverse."""
+    graph = {m: imports_of(m, f.read_text(encoding="utf-8"), type_checking=True) for m, f in MODULES.items()}
+    groups = circular_groups(graph)
+    assert not groups, "import cycles: " + "; ".join(" -> ".join(_closed_path(graph, g)) for g in groups)
+    assert "twin.cycles.prescribed" in graph["twin.gears.strategy"]  # the walker sees the edge that replaced the circle
+    assert not any(m.startswith("twin.gears") for dep in ("twin.cycles", "twin.cycles.traces", "twin.cycles.registry")
+                   for m in graph[dep])
+
+
+STRATEGY_CLASSES = ("GearStrategy", "Prescribed", "Fixed", "Schedule", "Optimal")
+
+
+def strategy_isinstance_lines(source: str) -> list[int]:
+    """Line numbers of `isinstance(x, C)` where C (or a member of a tuple C) names a gear strategy class, bare
+    (`Prescribed`) or through a module (`gearlib.Prescribed`)."""
+    def names(node: ast.AST) -> list[str]:
+        if isinstance(node, ast.Tuple):
+            return [n for e in node.elts for n in names(e)]
+        if isinstance(node, ast.Name):
+            return [node.id]
+        if isinstance(node, ast.Attribute):
+            return [node.attr]
+        return []
+
+    return sorted(node.lineno for node in ast.walk(ast.parse(source))
+                  if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "isinstance"
+                  and len(node.args) == 2 and any(n in STRATEGY_CLASSES for n in names(node.args[1])))
+
+
+def test_strategy_isinstance_finder() -> None:
+    src = ("isinstance(s, gearlib.Prescribed)\nisinstance(s, (int, Fixed))\nisinstance(s, float)\n"
+           "isinstance(s, gears.strategy.Optimal)\nisinstance(s, GearStrategy)\n")
+    assert strategy_isinstance_lines(src) == [1, 2, 4, 5]
+
+
+def test_no_isinstance_of_a_gear_strategy_outside_the_gears_package() -> None:
+    """A strategy answers for itself what the models ask (`twin.gears.strategy.GearStrategy`); a model that
+    asks which strategy it has would grow a branch per strategy and per vehicle."""
+    bad = {m: lines for m, f in MODULES.items() if not m.startswith("twin.gears")
+           for lines in [strategy_isinstance_lines(f.read_text(encoding="utf-8"))] if lines}
+    assert not bad, f"isinstance on a gear strategy outside twin/gears/: {bad}"
+
+
+STEP_LOOP_MAX_LINES = 80
+
+
+def _functions(path: Path) -> dict[str, ast.FunctionDef]:
+    return {n.name: n for n in ast.walk(ast.parse(path.read_text(encoding="utf-8"))) if isinstance(n, ast.FunctionDef)}
+
+
+def test_the_forward_step_loop_is_short() -> None:
+    """`run_forward` and the function that holds the control-step loop (the one whose `for` loop applies the
+    loads) each stay under 80 lines: the relations live in twin.powertrain and twin.physics, not in the loop."""
+    funcs = _functions(ROOT / "twin" / "forward" / "model.py")
+    loops = [name for name, f in funcs.items()
+             if any(isinstance(n, ast.For) and any(isinstance(c, ast.Call) and isinstance(c.func, ast.Name)
+                                                   and c.func.id == "apply_loads" for c in ast.walk(n))
+                    for n in ast.walk(f))]
+    assert loops, "no function of twin/forward/model.py holds a step loop that applies the loads"
+    for name in {"run_forward", *loops}:
+        f = funcs[name]
+        length = f.end_lineno - f.lineno + 1
+        assert length < STEP_LOOP_MAX_LINES, f"{name} has {length} lines (limit {STEP_LOOP_MAX_LINES})"

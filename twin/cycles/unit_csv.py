@@ -57,7 +57,7 @@ def read_unit_table(lines: Iterable[str], where: str, rename: Mapping[str, str] 
     try:
         for row in reader:
             line_no = reader.line_num
-            if not row or all(not cell.strip() for cell in row) or row[0].lstrip().startswith("#"):
+            if not row or all(not cell.strip() for cell in row) or row[0].lstrip("\ufeff \t").startswith("#"):
                 continue
             if header is None:
                 header = [cell.strip().lstrip("\ufeff").lower() for cell in row]
