@@ -231,43 +231,45 @@ def step_constants(c: Components, dt_s: float) -> StepConstants:
                          motor_side_kg_m2=c.inertias.motor_side_kg_m2, dt_s=float(dt_s), braking=p.braking)
 
 
-def _step_equations(k: StepConstants, maximum: Callable, minimum: Callable, copysign: Callable, fade: Callable,
+def _step_equations(k: StepConstants, maximum: Callable, minimum: Callable, copysign: Callable, offered: Callable,
                     loss_torque: Callable, charge_limited: Callable, when_braking: Callable) -> SimpleNamespace:
     """The control step's equations for one van on the given functions (builtins and `math` for floats, numpy
     for arrays): the branches are `maximum`, `minimum` and products with conditions, never `if`.
-    `when_braking(pedal, braking, ...)` evaluates the braking terms; they are zero wherever the pedal is not
+    `when_braking(pedal, brake, ...)` evaluates the braking terms; they are zero wherever the pedal is not
     braking, and the float form skips them there."""
-    eta, share, j_m = k.eta, k.regen_share, k.motor_side_kg_m2
+    eta, j_m, friction = k.eta, k.motor_side_kg_m2, braking.friction_brake_torque_nm
     brake_torque_max_nm = k.brake_force_max_n * k.wheel_radius_m
     stop_nm_per_mps = k.m_stop_kg * k.wheel_radius_m / k.dt_s
 
-    def braking(pedal, v, wm, ratio, inv_ratio, t_lo, p_charge_max):  # noqa: ANN001, ANN202
+    def brake(pedal, v, wm, ratio, inv_ratio, t_lo, p_charge_max):  # noqa: ANN001, ANN202
         # braking demand at the wheels (<= 0): the share x fade offered to regeneration, through the driveline
-        # (T_w eta / i), within the generating envelope and the battery's charge acceptance
+        # braking (T_gb = T_w eta / i, as `driveline.input_torque_from_wheel_nm`), within the generating envelope
+        # and the battery's charge acceptance
         t_w_dem = minimum(pedal, 0.0) * brake_torque_max_nm
-        t_m = maximum(t_w_dem * share * (fade(v) * (v > 0.0)) * eta * inv_ratio, -t_lo)
+        t_m = maximum(t_w_dem * (offered(v) * (v > 0.0)) * eta * inv_ratio, -t_lo)
         t_m = charge_limited(wm, t_m, p_charge_max)
-        # the friction brakes take the rest, and only stop the van, never drive it backwards
-        t_fric = maximum(minimum(0.0, t_w_dem - t_m * ratio / eta), -stop_nm_per_mps * maximum(v, 0.0))
-        return t_m, t_fric
+        # the friction brakes take the rest (the motor's part at the wheels T_gb i / eta, as
+        # `driveline.wheel_torque_from_input_nm`), and only stop the van, never drive it backwards
+        t_fric = friction(t_w_dem, t_m * ratio / eta, minimum)
+        return t_m, maximum(t_fric, -stop_nm_per_mps * maximum(v, 0.0))
 
     def command(pedal, v, wm, alpha, ratio, inv_ratio, gb_ratio, t_up, t_lo, p_charge_max):  # noqa: ANN001, ANN202
-        t_regen, t_fric = when_braking(pedal, braking, v, wm, ratio, inv_ratio, t_lo, p_charge_max)
+        t_regen, t_fric = when_braking(pedal, brake, v, wm, ratio, inv_ratio, t_lo, p_charge_max)
         t_m = maximum(pedal, 0.0) * t_up + t_regen  # the accelerator: its fraction of the motoring envelope
         # driveline loss torque on the gearbox output, opposing the rotation, on the torque the motor side
         # sends into the gearbox (the motor's less its rotor's inertia torque); 0 in neutral (gb_ratio 0)
         t_loss = -copysign(loss_torque(t_m - j_m * alpha, eta) * gb_ratio, wm) * (abs(wm) > 1e-6)
         return t_m, t_fric, t_loss
 
-    return SimpleNamespace(command=command, braking=braking)
+    return SimpleNamespace(command=command, brake=brake)
 
 
-def _when_braking_float(pedal: float, braking: Callable, *args: float) -> tuple[float, float]:
-    return braking(pedal, *args) if pedal < 0.0 else (0.0, 0.0)
+def _when_braking_float(pedal: float, brake: Callable, *args: float) -> tuple[float, float]:
+    return brake(pedal, *args) if pedal < 0.0 else (0.0, 0.0)
 
 
-def _when_braking_array(pedal: np.ndarray, braking: Callable, *args: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    return braking(pedal, *args)
+def _when_braking_array(pedal: np.ndarray, brake: Callable, *args: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return brake(pedal, *args)
 
 
 def _charge_limited_float(motor_map: Any) -> Callable:
@@ -312,9 +314,9 @@ def step_command(c: Components, dt_s: float, array: bool = False) -> Callable:
     """
     k = step_constants(c, dt_s)
     if array:
-        eq = _step_equations(k, np.maximum, np.minimum, np.copysign, braking.regen_fade_of(c.params.braking),
+        eq = _step_equations(k, np.maximum, np.minimum, np.copysign, braking.regen_offered_of(c.params.braking),
                              driveline.loss_torque_nm, _charge_limited_array(c.motor_map), _when_braking_array)
     else:
-        eq = _step_equations(k, max, min, math.copysign, braking.regen_fade_of(c.params.braking, array=False),
+        eq = _step_equations(k, max, min, math.copysign, braking.regen_offered_of(c.params.braking, array=False),
                              driveline.loss_torque_nm, _charge_limited_float(c.motor_map), _when_braking_float)
     return eq.command

@@ -1,7 +1,7 @@
 """The backward (quasi-static) model: the speed trace is imposed, the powertrain is solved backwards.
 
-Modules: `model` (the pipeline, single runs and ratio sweeps, summaries), `gear_choice` (gears on whole
-traces for a parsed strategy), `trace_repair` (the full-power catch-up where the van cannot follow),
+Modules: `model` (the pipeline, single runs and ratio sweeps, summaries), `gear_choice` (what a parsed
+strategy chooses gears on whole traces with), `trace_repair` (the full-power catch-up where the van cannot follow),
 `arrays` (row views and gathers). The equations come from `twin.physics` through the shared
 operating-point solver `twin.powertrain`; the battery profile is integrated by `twin.battery_solver`.
 """

@@ -1,25 +1,25 @@
 """The forward model: the van on the dyno (or the road) in MuJoCo, driven along the trace by a PI driver.
 
-Each control step (default 20 Hz, `simulation.control_dt_s`):
+Each control step (default 20 Hz, `simulation.control_dt_s`) of the loop (`_drive`):
 
 1. read the state through `DynoSim.state_reader` (one pass over qpos/qvel: speed, distance, motor and
    wheel speeds and angles; the end of one control step is the start of the next);
-2. gear logic: the strategy's gear (`twin.gears`); a change disengages the gearbox for
-   `gears.shift_time_s` (no torque: the driver cannot push), then engages the new gear with an ideal
-   synchroniser (the rotor's kinetic-energy change is booked in the audit);
+2. gear step: the strategy's own per-step choice (`GearStrategy.shifter`, `twin.gears`); a change
+   disengages the gearbox for `gears.shift_time_s` (no torque: the driver cannot push), then engages the
+   new gear with an ideal synchroniser (the rotor's kinetic-energy change is booked in the audit);
 3. the PI driver (`controllers.PIDriver`) turns the speed error at the look-ahead reference, plus a
    feed-forward from the road-load model and the reference acceleration, into a pedal in [-1, 1];
-4. pedal -> torques with the same physics functions as the backward model: accelerator = fraction of
-   the motor envelope at the present speed; brake = regeneration first (share and fade of
-   `twin.physics.braking`, motor generating envelope, battery charge acceptance), friction for the rest;
-   driveline losses as a loss torque on the gearbox output (`twin.physics.driveline`);
+4. command: pedal -> motor, friction and loss torques by `twin.powertrain.step_command` (accelerator =
+   fraction of the motor envelope; brake = regeneration first, within the generating envelope and the
+   battery's charge acceptance, friction for the rest; the driveline loss torque on the gearbox output),
+   and in neutral the rotor synchroniser (`twin.powertrain.rotor_sync_fraction`, the backward model's law too);
 5. dyno absorber: road load F0 + F1 v + F2 v^2 (+ grade) on the rollers; the rollers' armature is the
    inertia simulation (`twin.forward.sim.build_model`);
 6. all loads set at once (`DynoSim.apply_loads`), then `mj_step` over the physics sub-steps
    (`simulation.timestep_s`) of the physics-only model (no geoms, cameras, lights, sensors);
-7. work of every applied torque over the step (torque x angle increment, exact for a zero-order hold),
-   motor losses from the loss map at the mean speed, the battery integrated with the same functions as
-   the backward model (`twin.physics.battery.battery_step`).
+7. log: the work of every applied torque over the step (torque x angle increment, exact for a zero-order
+   hold), motor losses from the loss map at the mean speed, the battery integrated with the same
+   functions as the backward model (`twin.physics.battery.battery_step`); one row of `STEP_LOG` per step.
 
 Energy audit on every run: battery (cells) = road load (absorber) + driveline + motor + battery +
 friction-brake losses + change of kinetic energy - synchroniser energy; the residual is reported.

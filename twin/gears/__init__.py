@@ -9,7 +9,11 @@ neutral or the clutch pedal down, so no torque passes between motor and wheels.
 Strategies
 ----------
 :func:`parse_strategy` turns a strategy text into an object once (:class:`Prescribed`,
-:class:`Schedule`, :class:`Optimal`, :class:`Fixed`); the models dispatch on the object.
+:class:`Schedule`, :class:`Optimal`, :class:`Fixed`). The object answers what both models ask of it
+(:class:`GearStrategy`): the gear it plans from time alone (``planned``: the gear at the middle of a span,
+the one definition of "the gear at time t"), the gears on whole traces (``select``, backward, given a
+``TraceDemand``), a per-step chooser (``shifter``, forward, given a ``StepDemand``) and the gears whose
+full-power law the catch-up follows (``repair_gears``). No model asks which strategy it has.
 
 ``nedc`` (:class:`Prescribed`)
     The gears the cycle prescribes by time, data that travel with the cycle

@@ -42,13 +42,21 @@ def regen_fade(speed_mps: float | np.ndarray, b: Braking) -> float | np.ndarray:
     return regen_fade_of(b, array=not isinstance(speed_mps, float))(speed_mps)
 
 
+def regen_offered_of(b: Braking, array: bool = True) -> Callable:
+    """The fraction of a braking torque offered to regeneration at a speed, regen_share x fade, for one brake
+    setting (floats or arrays, as `regen_fade_of`)."""
+    fade, share = regen_fade_of(b, array), b.regen_share
+    return lambda v: share * fade(v)
+
+
 def regen_target_wheel_torque_nm(wheel_torque_nm: ArrayLike, speed_mps: ArrayLike, b: Braking) -> np.ndarray:
     """The part of a wheel torque that is offered to the motor: all of a driving torque, and
     regen_share x fade of a braking one (before the motor and battery limits)."""
     t = np.asarray(wheel_torque_nm, dtype=float)
-    return t * np.where(t >= 0.0, 1.0, b.regen_share * regen_fade(speed_mps, b))
+    return t * np.where(t >= 0.0, 1.0, regen_offered_of(b)(speed_mps))
 
 
-def friction_brake_torque_nm(wheel_torque_nm: ArrayLike, motor_wheel_torque_nm: ArrayLike) -> np.ndarray:
-    """Friction torque at the wheel (<= 0) that makes up a braking demand the motor does not carry."""
-    return np.minimum(0.0, np.asarray(wheel_torque_nm, dtype=float) - np.asarray(motor_wheel_torque_nm, dtype=float))
+def friction_brake_torque_nm(wheel_torque_nm, motor_wheel_torque_nm, minimum: Callable = np.minimum):  # noqa: ANN001, ANN201
+    """Friction torque at the wheel (<= 0) that makes up a braking demand the motor does not carry (floats
+    with `minimum=min`, arrays with the default)."""
+    return minimum(0.0, wheel_torque_nm - motor_wheel_torque_nm)
