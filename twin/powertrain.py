@@ -232,11 +232,11 @@ def step_constants(c: Components, dt_s: float) -> StepConstants:
 
 
 def _step_equations(k: StepConstants, maximum: Callable, minimum: Callable, copysign: Callable, offered: Callable,
-                    loss_torque: Callable, charge_limited: Callable, when_braking: Callable) -> SimpleNamespace:
+                    loss_torque: Callable, charge_limited: Callable, floats: bool) -> SimpleNamespace:
     """The control step's equations for one van on the given functions (builtins and `math` for floats, numpy
-    for arrays): the branches are `maximum`, `minimum` and products with conditions, never `if`.
-    `when_braking(pedal, brake, ...)` evaluates the braking terms; they are zero wherever the pedal is not
-    braking, and the float form skips them there."""
+    for arrays): the branches are `maximum`, `minimum` and products with conditions. The one `if` is a
+    shortcut of the float form: the braking terms are zero wherever the pedal does not brake, and it skips
+    them there (the tests compare both forms)."""
     eta, j_m, friction = k.eta, k.motor_side_kg_m2, braking.friction_brake_torque_nm
     brake_torque_max_nm = k.brake_force_max_n * k.wheel_radius_m
     stop_nm_per_mps = k.m_stop_kg * k.wheel_radius_m / k.dt_s
@@ -254,7 +254,10 @@ def _step_equations(k: StepConstants, maximum: Callable, minimum: Callable, copy
         return t_m, maximum(t_fric, -stop_nm_per_mps * maximum(v, 0.0))
 
     def command(pedal, v, wm, alpha, ratio, inv_ratio, gb_ratio, t_up, t_lo, p_charge_max):  # noqa: ANN001, ANN202
-        t_regen, t_fric = when_braking(pedal, brake, v, wm, ratio, inv_ratio, t_lo, p_charge_max)
+        if floats and pedal >= 0.0:  # no braking: its terms are zero (the float form skips them)
+            t_regen = t_fric = 0.0
+        else:
+            t_regen, t_fric = brake(pedal, v, wm, ratio, inv_ratio, t_lo, p_charge_max)
         t_m = maximum(pedal, 0.0) * t_up + t_regen  # the accelerator: its fraction of the motoring envelope
         # driveline loss torque on the gearbox output, opposing the rotation, on the torque the motor side
         # sends into the gearbox (the motor's less its rotor's inertia torque); 0 in neutral (gb_ratio 0)
@@ -262,14 +265,6 @@ def _step_equations(k: StepConstants, maximum: Callable, minimum: Callable, copy
         return t_m, t_fric, t_loss
 
     return SimpleNamespace(command=command, brake=brake)
-
-
-def _when_braking_float(pedal: float, brake: Callable, *args: float) -> tuple[float, float]:
-    return brake(pedal, *args) if pedal < 0.0 else (0.0, 0.0)
-
-
-def _when_braking_array(pedal: np.ndarray, brake: Callable, *args: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    return brake(pedal, *args)
 
 
 def _charge_limited_float(motor_map: Any) -> Callable:
@@ -315,8 +310,8 @@ def step_command(c: Components, dt_s: float, array: bool = False) -> Callable:
     k = step_constants(c, dt_s)
     if array:
         eq = _step_equations(k, np.maximum, np.minimum, np.copysign, braking.regen_offered_of(c.params.braking),
-                             driveline.loss_torque_nm, _charge_limited_array(c.motor_map), _when_braking_array)
+                             driveline.loss_torque_nm, _charge_limited_array(c.motor_map), False)
     else:
         eq = _step_equations(k, max, min, math.copysign, braking.regen_offered_of(c.params.braking, array=False),
-                             driveline.loss_torque_nm, _charge_limited_float(c.motor_map), _when_braking_float)
+                             driveline.loss_torque_nm, _charge_limited_float(c.motor_map), True)
     return eq.command

@@ -152,6 +152,10 @@ class _Plan:
         self.ratios = [0.0] + [float(x) for x in c.ratios]  # index = gear (0: neutral)
         self.gb_ratios = [0.0] + [float(x) for x in p.driveline.gear_ratios]
         self.inv_ratios = [0.0] + [1.0 / float(x) for x in c.ratios]
+        r_w, j_m = p.vehicle.wheel_radius_m, c.inertias.motor_side_kg_m2
+        # per gear: the tractive force per newton-metre of motor torque, and the motor-side inertia as a mass
+        self.force_per_nm = [driveline.driving_force_n(1.0, i, c.eta, r_w) for i in self.ratios]
+        self.motor_side_kg = [vehicle.motor_side_mass_kg(j_m, i, r_w) for i in self.ratios]
         self.brake_force_max_n = step_constants(c, dt_c).brake_force_max_n
         self.command = step_command(c, dt_c)
         m = p.motor
@@ -176,12 +180,13 @@ class _Plan:
 
 
 STEP_LOG = ("speed_mps", "pedal", "motor_speed_rad_s", "motor_torque_nm", "motor_loss_w", "driveline_loss_w",
-            "friction_brake_loss_w", "road_load_power_w", "battery_current_a", "battery_voltage_v", "battery_soc",
+            "friction_brake_loss_w", "road_load_power_w", "battery_current_a", "battery_voltage_v", "battery_it_ah",
             "battery_loss_w", "battery_internal_power_w", "battery_terminal_power_w", "driver_force_n",
             "regen_refused_w", "wheel_speed_left_rad_s", "wheel_speed_right_rad_s", "motor_speed_end_rad_s", "gear",
             "shifting", "full_pedal") + tuple("battery_" + f for f in batt.StepFlags._fields)
 """The named columns of the step log: one row per control step (`_drive`), in this order. Powers are the
-work of their step / dt (motor and driveline speeds the step's mean); the battery's flags say which limit bound."""
+work of their step / dt (motor and driveline speeds the step's mean); `battery_it_ah` is the charge drawn at
+the end of the step (the SOC follows from it, `battery.state_of_charge`); the battery's flags say which limit bound."""
 
 
 class _Run(NamedTuple):
@@ -237,11 +242,10 @@ def _drive(plan: _Plan, sim: Any, record: bool, bar: Any, clock: dict[str, float
     driver = PIDriver(PIDriverGains.from_params(p.driver))
     driver.reset()
     update, env, sync = driver.update, torque_limit_nm, rotor_sync_fraction
-    force_of, mass_of, soc_of, charge_of = (driveline.driving_force_n, vehicle.motor_side_mass_kg, batt.state_of_charge,
-                                            batt.power_limits_w)
+    force_per_nm, motor_side_kg, charge_of = plan.force_per_nm, plan.motor_side_kg, batt.power_limits_w
     env_up, env_lo, regen_on, w_max = plan.drive_envelope, plan.regen_envelope, p.motor.regen_peak_torque_nm > 0, p.motor.max_speed_rad_s
     bstate, bpar, blim, bstep = batt.BatteryState.from_soc(p.battery.soc_initial, c.battery), c.battery, c.battery_limits, batt.battery_step
-    ratios, inv_ratios, gb_ratios, eta, r_w, j_m, q_it = plan.ratios, plan.inv_ratios, plan.gb_ratios, c.eta, p.vehicle.wheel_radius_m, c.inertias.motor_side_kg_m2, bpar.q_ah
+    ratios, inv_ratios, gb_ratios, j_m = plan.ratios, plan.inv_ratios, plan.gb_ratios, c.inertias.motor_side_kg_m2
     road, absorber, v_still, f_brake_max = c.road, road_load.absorber_force_n, p.simulation.standstill_mps, plan.brake_force_max_n
     loss_at, loss_idle = c.motor_map.loss_scalar_w, c.motor_map.loss_scalar_w(0.0, 0.0)
     t_rel, v_ref, v_ahead, a_ref, f_ff0, f_grade = (np.asarray(x, dtype=float).tolist() for x in (
@@ -260,8 +264,8 @@ def _drive(plan: _Plan, sim: Any, record: bool, bar: Any, clock: dict[str, float
         i_tot = ratios[g]
         t_up = env(wm, *env_up) if g else 0.0
         t_lo = env(wm, *env_lo) if g and regen_on else 0.0
-        f_max = force_of(t_up, i_tot, eta, r_w)
-        ff = f_ff0[k] + mass_of(j_m, i_tot, r_w) * a_ref[k]
+        f_max = t_up * force_per_nm[g]
+        ff = f_ff0[k] + motor_side_kg[g] * a_ref[k]
         pedal = update(dt, t, v, v_ref[k], v_ahead[k], ff, f_max if f_max > 1e-6 else 1e-6, f_brake_max)
         # the battery's charge acceptance, where the motor may regenerate
         p_chg = (charge_of(bstate.it_ah, min(bstate.i_filt_a, 0.0) - 1e-9, bpar, blim)[0]
@@ -289,7 +293,7 @@ def _drive(plan: _Plan, sim: Any, record: bool, bar: Any, clock: dict[str, float
         wm_prev = wm
         rows[k] = (v, pedal, wm_avg, t_m, p_loss, -tau_loss * (th_g1 - th_g) / dt,
                    -0.5 * t_fric * ((al_1 - al) + (ar_1 - ar)) / dt + refused, f_abs * (x_1 - x_m) / dt, i_a, v_t,
-                   soc_of(bstate.it_ah, q_it), loss_b, e_v * i_a, p_acc, driver.force_desired_n, refused,
+                   bstate.it_ah, loss_b, e_v * i_a, p_acc, driver.force_desired_n, refused,
                    wl_1, wr_1, wm_1, g, nxt > 0, pedal >= 0.999 or (pedal >= 0.0 and g > 0 and wm > w_max), *flags)
         if bar is not None and k % 200 == 0:
             bar.update(min(200, n - k))
@@ -318,7 +322,9 @@ def _series(plan: _Plan, cycle: Cycle, rows: list[tuple], sim: Any) -> tuple[dic
     v_start = log["speed_mps"]
     v_end = np.append(v_start[1:], sim.vehicle_speed_mps()) if n else v_start
     series: dict[str, np.ndarray] = {"time_s": plan.t_abs, "speed_ref_mps": plan.v_ref}
+    log["battery_soc"] = batt.state_of_charge(log.pop("battery_it_ah"), c.battery.q_ah)
     for name in STEP_LOG[:19]:
+        name = "battery_soc" if name == "battery_it_ah" else name
         series[name] = log[name]
         if name == "motor_torque_nm":
             series["motor_power_mech_w"] = mech
