@@ -5,11 +5,19 @@ engaged gear's overall ratio, `powertrain_point` solves the motor operating poin
 envelope, the regeneration/friction split and every power term, with the equations of
 `twin.physics`. The backward model calls it on whole traces (arrays), the forward model's optimal
 gear choice on one speed and all gears at once.
+
+The forward model's control step has its own entry, `step_command` (pedal and state -> motor, friction
+and loss torques), written once for floats (the step loop) and arrays (tests, analyses) in the way of
+`twin.physics.battery`; and the rotor synchroniser in neutral, `rotor_sync_fraction`, is the one law both
+models turn the rotor by.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from types import SimpleNamespace
+from typing import Any, Callable
 
 import numpy as np
 
@@ -156,8 +164,7 @@ def wheel_force_available_n(p: "VehicleParams", speed_mps: np.ndarray, total_rat
     """Largest tractive force the motor can put on the road at a speed in a gear [N]."""
     c = build_components(p)
     w_m = np.asarray(speed_mps) / p.vehicle.wheel_radius_m * total_ratio
-    t_env = c.drive_torque_limit_nm(w_m)
-    return t_env * total_ratio * c.eta / p.vehicle.wheel_radius_m
+    return driveline.driving_force_n(c.drive_torque_limit_nm(w_m), total_ratio, c.eta, p.vehicle.wheel_radius_m)
 
 
 def top_speed_mps(p: "VehicleParams", total_ratio: float, loaded: bool = True, v_max_mps: float = 80.0,
@@ -182,3 +189,129 @@ def top_speed_mps(p: "VehicleParams", total_ratio: float, loaded: bool = True, v
     cross = v[k] + (v[k + 1] - v[k]) * m0 / (m0 - m1) if m1 <= 0.0 else math.inf
     v_limit = p.motor.max_speed_rad_s * p.vehicle.wheel_radius_m / total_ratio
     return float(min(cross, v_limit))
+
+
+# ---------------------------------------------------------------------------------------------
+# The forward model's control step: one form for floats and arrays
+
+
+def rotor_sync_fraction(dt_s, time_left_s):  # noqa: ANN001, ANN201 - float or array in, same out
+    """The motor controller's law for the rotor in neutral (active synchronisation), for both models: over a
+    step of `dt_s` it closes this fraction of the gap between the rotor's speed and its target, which it
+    reaches `time_left_s` from now at a steady rate (at the end of a shift's torque gap: the next gear's
+    speed; with no gear to come: rest, `gears.neutral_spin_down_s` ahead); never in less than one step.
+
+    The forward model asks the motor for J (w_target - w) f / dt; the backward model's rotor speeds are
+    the same law applied step after step (a product of (1 - f)).
+    """
+    if isinstance(dt_s, float):
+        return dt_s / (time_left_s if time_left_s > dt_s else dt_s)
+    return np.asarray(dt_s, dtype=float) / np.maximum(time_left_s, dt_s)
+
+
+@dataclass(frozen=True)
+class StepConstants:
+    """What `step_command` needs of the van, taken from the components once per run."""
+
+    eta: float  # driveline efficiency
+    brake_force_max_n: float  # the braking force of a full brake pedal (friction_max_decel x mass)
+    wheel_radius_m: float
+    regen_share: float
+    m_stop_kg: float  # the equivalent mass (1st gear) the stop clamp brings to rest within one step
+    motor_side_kg_m2: float
+    dt_s: float
+    braking: Any  # twin.config.Braking (the regeneration fade)
+
+
+def step_constants(c: Components, dt_s: float) -> StepConstants:
+    p = c.params
+    return StepConstants(eta=float(c.eta), brake_force_max_n=p.braking.friction_max_decel_mps2 * p.vehicle.mass_kg,
+                         wheel_radius_m=p.vehicle.wheel_radius_m, regen_share=p.braking.regen_share,
+                         m_stop_kg=float(vehicle.equivalent_mass_kg(p, float(c.ratios[0]))),
+                         motor_side_kg_m2=c.inertias.motor_side_kg_m2, dt_s=float(dt_s), braking=p.braking)
+
+
+def _step_equations(k: StepConstants, maximum: Callable, minimum: Callable, copysign: Callable, offered: Callable,
+                    loss_torque: Callable, charge_limited: Callable, floats: bool) -> SimpleNamespace:
+    """The control step's equations for one van on the given functions (builtins and `math` for floats, numpy
+    for arrays): the branches are `maximum`, `minimum` and products with conditions. The one `if` is a
+    shortcut of the float form: the braking terms are zero wherever the pedal does not brake, and it skips
+    them there (the tests compare both forms)."""
+    eta, j_m, friction = k.eta, k.motor_side_kg_m2, braking.friction_brake_torque_nm
+    brake_torque_max_nm = k.brake_force_max_n * k.wheel_radius_m
+    stop_nm_per_mps = k.m_stop_kg * k.wheel_radius_m / k.dt_s
+
+    def brake(pedal, v, wm, ratio, inv_ratio, t_lo, p_charge_max):  # noqa: ANN001, ANN202
+        # braking demand at the wheels (<= 0): the share x fade offered to regeneration, through the driveline
+        # braking (T_gb = T_w eta / i, as `driveline.input_torque_from_wheel_nm`), within the generating envelope
+        # and the battery's charge acceptance
+        t_w_dem = minimum(pedal, 0.0) * brake_torque_max_nm
+        t_m = maximum(t_w_dem * (offered(v) * (v > 0.0)) * eta * inv_ratio, -t_lo)
+        t_m = charge_limited(wm, t_m, p_charge_max)
+        # the friction brakes take the rest (the motor's part at the wheels T_gb i / eta, as
+        # `driveline.wheel_torque_from_input_nm`), and only stop the van, never drive it backwards
+        t_fric = friction(t_w_dem, t_m * ratio / eta, minimum)
+        return t_m, maximum(t_fric, -stop_nm_per_mps * maximum(v, 0.0))
+
+    def command(pedal, v, wm, alpha, ratio, inv_ratio, gb_ratio, t_up, t_lo, p_charge_max):  # noqa: ANN001, ANN202
+        if floats and pedal >= 0.0:  # no braking: its terms are zero (the float form skips them)
+            t_regen = t_fric = 0.0
+        else:
+            t_regen, t_fric = brake(pedal, v, wm, ratio, inv_ratio, t_lo, p_charge_max)
+        t_m = maximum(pedal, 0.0) * t_up + t_regen  # the accelerator: its fraction of the motoring envelope
+        # driveline loss torque on the gearbox output, opposing the rotation, on the torque the motor side
+        # sends into the gearbox (the motor's less its rotor's inertia torque); 0 in neutral (gb_ratio 0)
+        t_loss = -copysign(loss_torque(t_m - j_m * alpha, eta) * gb_ratio, wm) * (abs(wm) > 1e-6)
+        return t_m, t_fric, t_loss
+
+    return SimpleNamespace(command=command, brake=brake)
+
+
+def _charge_limited_float(motor_map: Any) -> Callable:
+    loss_at, generating = motor_map.loss_scalar_w, motor_map.generating_torque_for_power_nm
+
+    def charge_limited(wm: float, t_m: float, p_max: float) -> float:
+        # (losses only make the electrical power larger: check them only if the shaft power exceeds the limit)
+        if t_m * wm < -p_max and t_m * wm + loss_at(wm, t_m) < -p_max:
+            # scale the regenerative torque back so that the electrical power fits
+            return float(generating(np.array([wm]), np.array([-p_max]), np.array([t_m]))[0])
+        return t_m
+
+    return charge_limited
+
+
+def _charge_limited_array(motor_map: Any) -> Callable:
+    def charge_limited(wm: np.ndarray, t_m: np.ndarray, p_max: np.ndarray) -> np.ndarray:
+        wm, t_m, p_max = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (wm, t_m, p_max)))
+        over = (t_m * wm < -p_max) & (t_m * wm + motor_map.loss_w(wm, t_m) < -p_max)
+        if not over.any():
+            return t_m
+        out = np.array(t_m)
+        out[over] = motor_map.generating_torque_for_power_nm(wm[over], -p_max[over], t_m[over])
+        return out
+
+    return charge_limited
+
+
+def step_command(c: Components, dt_s: float, array: bool = False) -> Callable:
+    """The forward model's control step for one van and control step `dt_s`, on floats (default) or arrays:
+
+        command(pedal, speed_mps, motor_speed_rad_s, motor_accel_rad_s2, ratio, inverse_ratio, gearbox_ratio,
+                drive_limit_nm, regen_limit_nm, charge_limit_w) -> (motor_nm, friction_nm, loss_nm)
+
+    `ratio` is the engaged gear's overall ratio and `inverse_ratio` its inverse (both 0 in neutral),
+    `gearbox_ratio` its gearbox ratio (the loss torque acts on the gearbox output); the limits are the
+    motoring and generating envelopes at the motor speed (magnitudes) and the battery's charge acceptance
+    [W, >= 0; inf: none]. Returns the motor torque (accelerator: the pedal's fraction of the envelope;
+    brake: regeneration first, `twin.physics.braking`), the friction torque at the wheels (<= 0, never beyond
+    stopping the van within the step) and the driveline loss torque on the gearbox output
+    (`twin.physics.driveline`).
+    """
+    k = step_constants(c, dt_s)
+    if array:
+        eq = _step_equations(k, np.maximum, np.minimum, np.copysign, braking.regen_offered_of(c.params.braking),
+                             driveline.loss_torque_nm, _charge_limited_array(c.motor_map), False)
+    else:
+        eq = _step_equations(k, max, min, math.copysign, braking.regen_offered_of(c.params.braking, array=False),
+                             driveline.loss_torque_nm, _charge_limited_float(c.motor_map), True)
+    return eq.command

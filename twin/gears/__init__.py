@@ -9,11 +9,15 @@ neutral or the clutch pedal down, so no torque passes between motor and wheels.
 Strategies
 ----------
 :func:`parse_strategy` turns a strategy text into an object once (:class:`Prescribed`,
-:class:`Schedule`, :class:`Optimal`, :class:`Fixed`); the models dispatch on the object.
+:class:`Schedule`, :class:`Optimal`, :class:`Fixed`). The object answers what both models ask of it
+(:class:`GearStrategy`): the gear it plans from time alone (``planned``: the gear at the middle of a span,
+the one definition of "the gear at time t"), the gears on whole traces (``select``, backward, given a
+``TraceDemand``), a per-step chooser (``shifter``, forward, given a ``StepDemand``) and the gears whose
+full-power law the catch-up follows (``repair_gears``). No model asks which strategy it has.
 
 ``nedc`` (:class:`Prescribed`)
     The gears the cycle prescribes by time, data that travel with the cycle
-    (``Cycle.gears``, a :class:`PrescribedGears`); the NEDC carries the gear use of
+    (``Cycle.gears``, a :class:`PrescribedGears` of `twin.cycles`); the NEDC carries the gear use of
     UN ECE R83 Annex 4a (:data:`NEDC_GEARS`, read from ``twin/data/cycles/nedc_gears.csv``).
 ``schedule``
     Speed thresholds with hysteresis (:class:`ShiftSchedule`,
@@ -24,11 +28,11 @@ Strategies
 ``fixed:N``
     One gear throughout. :func:`parse_strategy` reads these names.
 
-Modules: `prescribed` (gear tables that travel with a cycle; the NEDC's R83 gears), `schedule` (shift
+The prescribed tables are data of the cycles (`twin.cycles.prescribed`, re-exported here). Modules: `schedule` (shift
 speeds with hysteresis), `optimal` (the least-power gear, kick-down), `strategy` (the parsed strategies).
 """
 
-from twin.gears.prescribed import (ECE_SEGMENTS, ECE_STARTS_S, EUDC_SEGMENTS, EUDC_START_S, NEDC_DURATION_S,
+from twin.cycles.prescribed import (ECE_SEGMENTS, ECE_STARTS_S, EUDC_SEGMENTS, EUDC_START_S, NEDC_DURATION_S,
                                    NEDC_GEARS, PrescribedGears, nedc_gear_schedule, nedc_shift_windows)
 from twin.gears.schedule import ScheduleShifter, ShiftSchedule, schedule_gears_vectorised
 from twin.gears.optimal import OptimalShifter, feasible_kickdown, optimal_gears
