@@ -1,10 +1,37 @@
-"""twin: a digital twin of the GMTA-E1 electric van on a chassis dynamometer."""
+"""twin: a digital twin of the GMTA-E1 electric van on a chassis dynamometer.
+
+Importing `twin` loads nothing heavy: the API's names (`twin.run`, `twin.load_vehicle`, ...) are
+attributes resolved on first use (PEP 562), so `import twin.units` or the CLI's `--help` does not pay
+for numpy's model code, the backward model or MuJoCo.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
 
 __version__ = "0.1.0"
 
-from twin.api import run  # noqa: E402
-from twin.backward import run_backward, sweep_backward  # noqa: E402
-from twin.config import load_vehicle  # noqa: E402
-from twin.cycles import load_cycle  # noqa: E402
+#: public name -> the module that defines it
+_LAZY = {
+    "run": "twin.api",
+    "run_backward": "twin.backward",
+    "sweep_backward": "twin.backward",
+    "load_vehicle": "twin.config",
+    "load_cycle": "twin.cycles",
+    "run_model": "twin.runs",
+}
 
-__all__ = ["__version__", "load_cycle", "load_vehicle", "run", "run_backward", "sweep_backward"]
+__all__ = ["__version__", "load_cycle", "load_vehicle", "run", "run_backward", "run_model", "sweep_backward"]
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value  # resolved once
+        return value
+    raise AttributeError(f"module 'twin' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))

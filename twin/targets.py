@@ -18,7 +18,7 @@ top speed, each with its uncertainty ``sigma``::
       - {figure: max_torque_nm, why: "..."}
 
 The model value of each target is computed with the backward model, as the studies compute it
-(`twin.studies.steady.steady_point` for constant speeds, `twin.powertrain.top_speed_mps` for top
+(`twin.runs.steady_point` for constant speeds, `twin.powertrain.top_speed_mps` for top
 speeds; cycles from full charge, the parameter set's gear strategy, at the terminals of the pack =
 what a meter on it reads). The residual is (model - target) / sigma; a one-sided target (`at_most`,
 `at_least`) or a range (`within`) has residual 0 on its allowed side. A target the twin cannot
@@ -331,10 +331,10 @@ class _Runs:
     def cycle(self, name: str, fr: float) -> dict[str, Any]:
         key = (name, fr)
         if key not in self._cycles:
-            from twin.backward import run_backward
             from twin.cycles import load_cycle
+            from twin.runs import run_model
 
-            self._cycles[key] = run_backward(self.params.with_final_ratio(fr), load_cycle(name), None).summary
+            self._cycles[key] = run_model("backward", self.params.with_final_ratio(fr), load_cycle(name)).summary
         return self._cycles[key]
 
     def energy_wh(self, name: str, fr: float) -> float:
@@ -343,7 +343,7 @@ class _Runs:
     def steady(self, speed_kmh: float, gear: int, fr: float) -> dict[str, Any]:
         key = (speed_kmh, fr, gear)
         if key not in self._steady:
-            from twin.studies.steady import steady_point
+            from twin.runs import steady_point
 
             self._steady[key] = steady_point("backward", self.params.with_final_ratio(fr), speed_kmh, gear)
         return self._steady[key]

@@ -29,6 +29,7 @@ from twin.cycles import Cycle
 from twin.errors import TwinInputError
 from twin.gears import Prescribed
 from twin.measured import STANDSTILL_NOISE_KPH, MeasuredRun, builtin_cycle_gears
+from twin.runs import check_model, run_model
 from twin.units import J_TO_WH, KPH_TO_MPS, MPS_TO_KPH
 
 WHEEL_FORCE_MIN_SPEED_MPS = 1.0
@@ -77,7 +78,7 @@ def gear_strategy_for(run: MeasuredRun, params: VehicleParams, fallback: str | N
     return fallback, "strategy"
 
 
-def run_model(run: MeasuredRun, params: VehicleParams, model: str, scene: str | Path, smooth_s: float,
+def run_measured(run: MeasuredRun, params: VehicleParams, model: str, scene: str | Path, smooth_s: float,
               step_s: float, gears: str | None = None, lookahead_s: float | None = 0.0) -> tuple[Any, str]:
     """Run `model` on the run's driven speed; returns (RunResult, where the gears came from).
 
@@ -86,21 +87,16 @@ def run_model(run: MeasuredRun, params: VehicleParams, model: str, scene: str | 
     van drives about 0.45 s ahead of the measured one).
     """
     strategy, gear_source = gear_strategy_for(run, params, gears)
+    check_model(model)
     if model == "backward":
-        from twin.backward import run_backward
-
         cyc = driven_cycle(run, smooth_s, step_s)
-        return run_backward(params, cyc, strategy, repair=False), gear_source
-    if model == "forward":
-        from twin.forward import run_forward
+        return run_model(model, params, cyc, strategy, pack_end="keep", repair=False), gear_source
+    cyc = driven_cycle(run, smooth_s, None)
+    if lookahead_s is not None:
+        from dataclasses import replace
 
-        cyc = driven_cycle(run, smooth_s, None)
-        if lookahead_s is not None:
-            from dataclasses import replace
-
-            params = params.replace(driver=replace(params.driver, lookahead_s=float(lookahead_s)))
-        return run_forward(params, cyc, scene, strategy, record_trajectory=False), gear_source
-    raise TwinInputError(f"unknown model {model!r}; valid: backward, forward")
+        params = params.replace(driver=replace(params.driver, lookahead_s=float(lookahead_s)))
+    return run_model(model, params, cyc, strategy, scene, pack_end="keep", record_trajectory=False), gear_source
 
 
 def hold_index(model_t: np.ndarray, model_dt: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -255,11 +251,11 @@ def validate_run(run: MeasuredRun, params: VehicleParams, model: str = "backward
                  lookahead_s: float | None = 0.0) -> dict[str, Any]:
     """Run the model on one measured run and compare; the result's 'series' key holds the arrays for plots.
 
-    `smooth_s` None takes `DEFAULT_SMOOTH_S` of the model; see `run_model` for `lookahead_s`.
+    `smooth_s` None takes `DEFAULT_SMOOTH_S` of the model; see `run_measured` for `lookahead_s`.
     """
     if smooth_s is None:
         smooth_s = DEFAULT_SMOOTH_S.get(model, 1.0)
-    result, gear_source = run_model(run, params, model, scene, smooth_s, step_s, gears, lookahead_s)
+    result, gear_source = run_measured(run, params, model, scene, smooth_s, step_s, gears, lookahead_s)
     fig = compare(run, result)
     v_model = fig["series"]["model"]["speed_mps"]
     speed_rmse_kmh = float(np.sqrt(np.nanmean((v_model - run.speed_mps) ** 2))) * MPS_TO_KPH

@@ -1,7 +1,7 @@
 """Studies built on the models: final-ratio sweep, road grades, constant speed, top speed, range, report.
 
-The model is a parameter of every study: :func:`run_model` runs the backward (quasi-static) model
-or the forward (MuJoCo) model on one cycle, so each study is written once for both. Helpers shared
+The model is a parameter of every study: `twin.runs.run_model` (re-exported here) runs the backward
+(quasi-static) model or the forward (MuJoCo) model on one cycle, so each study is written once for both. Helpers shared
 by the studies live here too: ratio lists, statistics, CSV text and matplotlib figures (imported
 lazily, so importing the studies costs no matplotlib).
 
@@ -12,7 +12,6 @@ Modules: `sweep` (Fig. 7), `grades` (Sec. 7.1-7.2, Fig. 11-12), `steady` (Fig. 1
 from __future__ import annotations
 
 import csv
-import importlib
 import io
 import math
 from collections.abc import Iterable, Sequence
@@ -20,12 +19,9 @@ from typing import Any
 
 import numpy as np
 
-from twin.backward import run_backward
-from twin.results import RunResult, pack_end, require_audit
-from twin.config import VehicleParams
-from twin.cycles import Cycle
 from twin.errors import TwinInputError
 from twin.limits import MAX_RATIOS
+from twin.runs import DEFAULT_SCENE, MODELS, check_model, run_model
 
 __all__ = [
     "DEFAULT_SCENE",
@@ -38,63 +34,7 @@ __all__ = [
     "rows_to_csv",
 ]
 
-DEFAULT_SCENE = "dyno"  # a shipped scene by name (twin.resources)
-MODELS = ("backward", "forward")
 _RATIO_DECIMALS = 12  # grid values are rounded so that 3.0 + 7 * 0.05 prints as 3.35
-
-
-def _forward_module() -> Any:
-    """`twin.forward`, imported on first use; TwinInputError when it does not exist (yet)."""
-    try:
-        mod = importlib.import_module("twin.forward")
-    except ModuleNotFoundError as exc:
-        if exc.name in ("twin.forward", "twin"):
-            raise TwinInputError("the forward model is not available (no module twin.forward); "
-                                 "use --model backward") from None
-        raise TwinInputError(f"the forward model is not available: {exc}") from None
-    if not hasattr(mod, "run_forward"):
-        raise TwinInputError("the forward model is not available (twin.forward has no run_forward)")
-    return mod
-
-
-def check_model(model: str) -> None:
-    """Validate a model name and, for 'forward', that the forward model can be imported.
-
-    Raises:
-        TwinInputError: unknown name or missing forward model.
-    """
-    if model not in MODELS:
-        raise TwinInputError(f"unknown model {model!r} (valid: {', '.join(MODELS)})")
-    if model == "forward":
-        _forward_module()
-
-
-def run_model(model: str, params: VehicleParams, cycle: Cycle, gear_strategy: str | None = None,
-              scene: str = DEFAULT_SCENE) -> RunResult:
-    """Run one model on one cycle.
-
-    Args:
-        model: 'backward' (`twin.backward.run_backward`) or 'forward'
-            (`twin.forward.run_forward(params, cycle, scene=..., gear_strategy=...)`).
-        params: validated parameters (final ratio included).
-        cycle: the speed trace (with its grade).
-        gear_strategy: None = the parameter file's.
-        scene: MJCF scene of the forward model (ignored by the backward model).
-
-    Returns:
-        The model's RunResult (`.summary`, `.series`).
-
-    Raises:
-        TwinInputError: unknown model, or the forward model is not available.
-    """
-    if model == "backward":
-        res = run_backward(params, cycle, gear_strategy)
-    else:
-        check_model(model)
-        res = _forward_module().run_forward(params, cycle, scene=scene, gear_strategy=gear_strategy)
-    if pack_end(res.series, params.battery.soc_min) is None:  # past the pack's cut-off the range study cuts
-        require_audit(res.summary)
-    return res
 
 
 def _parse_float(text: str, what: str) -> float:

@@ -73,7 +73,7 @@ def run_range(params: VehicleParams, cycle: Cycle, model: str = "backward", gear
     strategy = None
     for n in range(1, int(max_repetitions) + 1):
         p = params if n == 1 else apply_overrides(params, [f"battery.soc_initial={soc!r}"])
-        res = run_model(model, p, cycle, gear_strategy, scene)
+        res = run_model(model, p, cycle, gear_strategy, scene, pack_end="keep")
         s, se = res.summary, res.series
         strategy = s.get("gear_strategy", strategy)
         dt = se["dt_s"]

@@ -16,57 +16,22 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
+from twin import runs
 from twin.config import VehicleParams, load_study_figures
-from twin.cycles import Cycle
 from twin.errors import TwinInputError
-from twin.studies import DEFAULT_SCENE, check_model, new_figure, rows_to_csv, run_model
-from twin.units import KPH_TO_MPS, RAD_S_TO_RPM
+from twin.studies import DEFAULT_SCENE, check_model, new_figure, rows_to_csv
 
-DURATION_S = 60.0
+DURATION_S = runs.STEADY_DURATION_S
+constant_speed_cycle = runs.constant_speed_cycle  # the trace lives with the run it feeds (twin.runs)
 OUTPUT_FILES = ("steady.csv", "steady.json", "steady.png")
 CSV_COLUMNS = ("fr", "speed_kmh", "gear", "status", "energy_battery_wh", "energy_cells_wh", "energy_wheel_wh",
                "efficiency", "motor_speed_rpm", "motor_torque_nm", "infeasible_s", "paper_tested")
-def constant_speed_cycle(speed_kmh: float, duration_s: float = DURATION_S) -> Cycle:
-    """A level trace at one speed from t = 0 to `duration_s`, one sample per second.
-
-    Raises:
-        TwinInputError: a speed <= 0 or a duration < 1 s.
-    """
-    if not speed_kmh > 0.0:
-        raise TwinInputError(f"constant speeds must be > 0 km/h, got {speed_kmh:g}")
-    if duration_s < 1.0:
-        raise TwinInputError(f"the constant-speed run must last at least 1 s, got {duration_s:g}")
-    t = np.arange(0.0, float(duration_s) + 0.5, 1.0)
-    return Cycle(name=f"steady_{speed_kmh:g}kmh", time_s=t, speed_mps=np.full(t.size, speed_kmh * KPH_TO_MPS),
-                 source="constant speed")
-
-
 def steady_point(model: str, params: VehicleParams, speed_kmh: float, gear: int, scene: str = DEFAULT_SCENE,
                  duration_s: float = DURATION_S) -> dict[str, Any]:
-    """One (ratio, speed, gear) point."""
-    res = run_model(model, params, constant_speed_cycle(speed_kmh, duration_s), f"fixed:{gear}", scene)
-    s, se = res.summary, res.series
-    over = bool(s.get("backward", {}).get("trace", {}).get("overspeed_s", 0.0) > 0.0)
-    inf = float(s["trace"]["infeasible_s"])
-    status = "overspeed" if over else ("cannot hold" if inf > 0.0 else "ok")
-    ok = status == "ok"
-    e_term = float(s["energy_battery_terminal_net_wh"])
-    e_wheel = float(s["energy_wheel_positive_wh"])
-    return {
-        "fr": float(params.driveline.final_drive_ratio), "speed_kmh": float(speed_kmh), "gear": int(gear),
-        "status": status,
-        "energy_battery_wh": e_term if ok else None,
-        "energy_cells_wh": float(s["energy_battery_net_wh"]) if ok else None,
-        "energy_wheel_wh": e_wheel if ok else None,
-        "efficiency": e_wheel / e_term if ok and e_term > 0 else None,
-        "motor_speed_rpm": (float(np.mean(se["motor_speed_rad_s"])) * RAD_S_TO_RPM
-                            if "motor_speed_rad_s" in se else None),
-        "motor_torque_nm": float(np.mean(se["motor_torque_nm"])) if ok and "motor_torque_nm" in se else None,
-        "infeasible_s": inf,
-        "paper_tested": int(gear) in load_study_figures(params).gears_by_speed_kph.get(float(speed_kmh), ()),
-    }
+    """One (ratio, speed, gear) point: `twin.runs.steady_point` and whether the paper tested that gear."""
+    point = runs.steady_point(model, params, speed_kmh, gear, scene, duration_s)
+    point["paper_tested"] = int(gear) in load_study_figures(params).gears_by_speed_kph.get(float(speed_kmh), ())
+    return point
 
 
 def _point_task(model: str, params: VehicleParams, fr: float, speed_kmh: float, gear: int, scene: str,
