@@ -3,7 +3,7 @@
     python benchmarks/bench_calibrate.py [--repeat 3] [--profile]
 
 Target (issue 11, 2-core CI machine): <= 10 s. The measured runs are made by the twin itself
-(`twin.synthetic`): NEDC, WLTC-1, WLTC-2 and WLTC-3b through the backward model under hidden parameters
+(`twin.lab.synthetic`): NEDC, WLTC-1, WLTC-2 and WLTC-3b through the backward model under hidden parameters
 (the six fitted keys moved by up to +/-25 % from the shipped van, seeded), logged at 10 Hz with the
 default DAQ noise. The fit starts from the shipped van, as `twin calibrate` does. Prints the wall time of
 reading the files and of the fit, as the command does them (medians of `--repeat`), the model evaluations
@@ -25,11 +25,11 @@ from pathlib import Path
 import numpy as np
 
 import twin
-from twin import calibration
+from twin.lab import calibration
 from twin.backward import run_backward
 from twin.config import apply_overrides
-from twin.measured import read_measured
-from twin.synthetic import DEFAULT_NOISE, measured_frame, write_measured_csv
+from twin.lab.measured import read_measured
+from twin.lab.synthetic import DEFAULT_NOISE, measured_frame, write_measured_csv
 from twin.units import MPS_TO_KPH
 
 CYCLES = ("nedc", "wltc1", "wltc2", "wltc3b")

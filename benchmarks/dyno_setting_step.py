@@ -17,7 +17,7 @@ from dataclasses import replace
 import numpy as np
 
 import twin
-from twin.dyno_setting import KEYS, dyno_setting, read_coefficients
+from twin.lab.dyno_setting import KEYS, dyno_setting, read_coefficients
 from twin.units import KPH_TO_MPS
 
 

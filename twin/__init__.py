@@ -25,7 +25,17 @@ _LAZY = {
 __all__ = ["__version__", "load_cycle", "load_vehicle", "run", "run_backward", "run_model", "sweep_backward"]
 
 
+#: old module paths kept for scripts (`twin.wltc.assigned_cycle(...)` after `import twin`)
+_MOVED = {
+    "wltc": "twin.lab.wltc",
+}
+
+
 def __getattr__(name: str) -> Any:
+    if name in _MOVED:
+        value = importlib.import_module(_MOVED[name])
+        globals()[name] = value
+        return value
     if name in _LAZY:
         value = getattr(importlib.import_module(_LAZY[name]), name)
         globals()[name] = value  # resolved once
@@ -34,4 +44,4 @@ def __getattr__(name: str) -> Any:
 
 
 def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_LAZY))
+    return sorted(set(globals()) | set(_LAZY) | set(_MOVED))

@@ -15,7 +15,7 @@ from twin.config import VehicleParams, load_study_figures
 from twin.physics import vehicle
 from twin.powertrain import top_speed_mps, wheel_force_available_n
 from twin.units import KPH_TO_MPS, MPS_TO_KPH, RAD_S_TO_RPM
-from twin.wltc import class_by_pmr, pmr_w_per_kg
+from twin.lab.wltc import class_by_pmr, pmr_w_per_kg
 
 
 def derived_figures(p: VehicleParams) -> dict[str, Any]:

@@ -136,7 +136,7 @@ def forward_hidden_run(tmp_path_factory):
     the default DAQ noise: data the backward model does not reproduce exactly (the forward driver's
     transients), as a real run."""
     from twin.forward import run_forward
-    from twin.synthetic import measured_frame, write_measured_csv
+    from twin.lab.synthetic import measured_frame, write_measured_csv
 
     hidden = apply_overrides(load_vehicle(PARAMS), [f"{k}={v!r}" for k, v in TRUTH.items()])
     nedc = load_cycle("nedc")
@@ -149,7 +149,7 @@ def forward_hidden_run(tmp_path_factory):
 def test_check_forward_revalidates_start_and_fit(forward_hidden_run, capsys, tmp_path):
     """--check forward: the forward figures are those of `twin validate --model forward` on the start and
     the fitted set; the verdict follows the stated tolerance."""
-    from twin.calibration import FORWARD_CHECK_TOLERANCE_PCT
+    from twin.lab.calibration import FORWARD_CHECK_TOLERANCE_PCT
 
     out = tmp_path / "fitted.yaml"
     code = main(["calibrate", forward_hidden_run, "--fit", CHECK_KEYS, "--check", "forward", "--scene", SCENE,

@@ -99,7 +99,7 @@ def _header_keys(text: str) -> set[str]:
 
 
 def test_the_study_fit_loads_says_where_it_came_from_and_keeps_the_table_1_van_elsewhere(van_params) -> None:  # noqa: ANN001
-    from twin import targets as tg
+    from twin.lab import targets as tg
     from twin.studies.report import changed_keys, fitted_by
 
     fit = load_vehicle(STUDY_FIT)

@@ -15,7 +15,7 @@ import pytest
 import yaml
 
 from twin.cli import main
-from twin.coastdown import TOLERANCE_N
+from twin.lab.coastdown import TOLERANCE_N
 
 ROOT = Path(__file__).resolve().parents[2]
 TARGET = (150.0, 2.0, 0.45)  # differs from the shipped road load (201.6, 0, 0.574)
@@ -122,10 +122,10 @@ def test_lossy_scene_setting_is_target_minus_the_hand_computed_loss(capsys, loss
 def test_measured_coast_sets_the_dyno_for_the_measured_van(capsys, tmp_path, lossy_scene, van_params):
     """The 'real' van is the lossy scene, coasted at a known setting and logged with sensor noise; the
     setting found on the lossless shipped scene from that log must make the real van meet the target."""
-    from twin.coastdown import fit_coastdown
+    from twin.lab.coastdown import fit_coastdown
     from twin.forward import coastdown
     from twin.physics.road_load import RoadLoadCoefficients
-    from twin.synthetic import coastdown_frame, write_measured_csv
+    from twin.lab.synthetic import coastdown_frame, write_measured_csv
 
     known = RoadLoadCoefficients(100.0, 0.5, 0.5)
     cd = coastdown(van_params, lossy_scene, 125.0, 12.0, road=known)
@@ -163,7 +163,7 @@ def test_the_coast_step_does_not_bias_the_setting(van_params):
     """The parameter file's 50 ms step against a 5x finer one: within 0.5 N (5 % of the tolerance)."""
     from dataclasses import replace
 
-    from twin.dyno_setting import dyno_setting
+    from twin.lab.dyno_setting import dyno_setting
     from twin.physics.road_load import RoadLoadCoefficients
 
     fine = van_params.replace(simulation=replace(van_params.simulation, timestep_s=0.01, control_dt_s=0.01))
@@ -173,7 +173,7 @@ def test_the_coast_step_does_not_bias_the_setting(van_params):
 
 
 def test_target_forms_agree(van_params, tmp_path):
-    from twin.dyno_setting import read_coefficients
+    from twin.lab.dyno_setting import read_coefficients
 
     numbers, _ = read_coefficients("150,2,0.45", "--target", van_params)
     (tmp_path / "rl.yaml").write_text("road_load:\n  f0_n: 150\n  f1_n_per_mps: 2\n  f2_n_per_mps2: 0.45\n")

@@ -78,7 +78,7 @@ def forward_run(tmp_path_factory):
     """200 s of the NEDC (R83 gears) through the forward model, logged at 10 Hz with the default sensor
     noise (speed 0.05 km/h, voltage 0.2 V, current 0.5 A, wheel power 50 W) and a 0.3-s current dropout."""
     from twin.forward import run_forward
-    from twin.synthetic import measured_frame, write_measured_csv
+    from twin.lab.synthetic import measured_frame, write_measured_csv
 
     p = load_vehicle(ROOT / "models" / "van" / "params.yaml")
     nedc = load_cycle("nedc")

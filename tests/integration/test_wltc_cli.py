@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from twin import wltc
+from twin.lab import wltc
 from twin.cli import main
 from twin.config import load_vehicle
 from twin.cycles import load_cycle
@@ -78,7 +78,7 @@ def test_the_summary_names_exactly_which_trace_was_driven():
     """Issue 13: a run on the assigned WLTC says in its summary which trace it drove (class, f_dsc, v_cap,
     distance, duration), for both models."""
     import twin
-    from twin import wltc
+    from twin.lab import wltc
 
     p = twin.load_vehicle()
     adapted = wltc.assigned_cycle(p)

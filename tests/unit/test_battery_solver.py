@@ -1,4 +1,4 @@
-"""Unit tests for twin.battery_solver: the pack over whole power profiles (backward model).
+"""Unit tests for twin.backward.battery_solver: the pack over whole power profiles (backward model).
 
 The solver must give what the step model (twin.physics.battery.battery_step) gives, sample by sample;
 most tests compare the two on the shipped van's pack (models/van/params.yaml), other limits are
@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import twin
-from twin.battery_solver import first_order_lag, simulate_power_profile
+from twin.backward.battery_solver import first_order_lag, simulate_power_profile
 from twin.config import apply_overrides
 from twin.errors import TwinInputError
 from twin.physics.battery import BatteryState, battery_step, filter_step, open_circuit_voltage_v

@@ -11,7 +11,7 @@ import yaml
 from scipy.integrate import solve_ivp
 
 from twin.cli import main
-from twin.coastdown import TOLERANCE_N, fit_coastdown
+from twin.lab.coastdown import TOLERANCE_N, fit_coastdown
 from twin.physics.vehicle import neutral_equivalent_mass_kg
 from twin.config import load_vehicle
 from twin.physics.road_load import road_load_coefficients

@@ -9,7 +9,7 @@ import pytest
 
 from twin.cli import main
 from twin.errors import TwinInputError
-from twin.measured import read_measured
+from twin.lab.measured import read_measured
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "models" / "van" / "examples" / "measured_nedc.csv"

@@ -1,4 +1,4 @@
-"""Tests of twin.metrics against hand calculations (J2951 indices, GTR 15 verdict, tolerance band)."""
+"""Tests of twin.lab.metrics against hand calculations (J2951 indices, GTR 15 verdict, tolerance band)."""
 
 from __future__ import annotations
 
@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import twin.metrics as metrics_module
+import twin.lab.metrics as metrics_module
 from twin.errors import TwinInputError
-from twin.metrics import gtr15_drive_quality, j2951_metrics, trace_tolerance
+from twin.lab.metrics import gtr15_drive_quality, j2951_metrics, trace_tolerance
 
 KMH = 1.0 / 3.6  # m/s per km/h
 ROAD_LOAD = {"f0_n": 150.0, "f1_n_per_mps": 1.5, "f2_n_per_mps2": 0.45}
@@ -337,7 +337,7 @@ def test_trace_tolerance_bad_settings_raise() -> None:
 
 def test_tolerance_band_against_a_plain_loop():
     """Band edges = min/max of the reference within +-1 s (cut at the ends) -/+ 2 km/h, checked sample by sample."""
-    from twin.metrics import tolerance_band_kmh
+    from twin.lab.metrics import tolerance_band_kmh
 
     rng = np.random.default_rng(5)
     t = np.arange(0.0, 60.0, 0.05)

@@ -1,4 +1,4 @@
-"""Scalar targets (twin.targets): a bad targets file is one line; each kind's model value against an
+"""Scalar targets (twin.lab.targets): a bad targets file is one line; each kind's model value against an
 independent calculation; the residual of one-sided targets; the study's targets cover every figure."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import yaml
 
-from twin import targets as tg
+from twin.lab import targets as tg
 from twin.backward import run_backward
 from twin.config import apply_overrides, load_vehicle
 from twin.cycles import load_cycle

@@ -1,4 +1,4 @@
-"""Tests of twin.wltc against the numbers of UN GTR No. 15 Annex 1 (class limits §2/§3.3, downscaling
+"""Tests of twin.lab.wltc against the numbers of UN GTR No. 15 Annex 1 (class limits §2/§3.3, downscaling
 §8, capped speed §9) and against calculations written out here by hand, not against the module's own
 output."""
 
@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from twin import wltc
+from twin.lab import wltc
 from twin.config import load_vehicle
 from twin.cycles import load_cycle
 from twin.errors import TwinInputError

@@ -3,7 +3,7 @@
 Modules: `model` (the pipeline, single runs and ratio sweeps, summaries), `gear_choice` (gears on whole
 traces for a parsed strategy), `trace_repair` (the full-power catch-up where the van cannot follow),
 `arrays` (row views and gathers). The equations come from `twin.physics` through the shared
-operating-point solver `twin.powertrain`; the battery profile is integrated by `twin.battery_solver`.
+operating-point solver `twin.powertrain`; the battery profile is integrated by `twin.backward.battery_solver`.
 """
 
 from twin.backward.model import SWEEP_BLOCK_SAMPLES, cycle_intervals, run_backward, sweep_backward

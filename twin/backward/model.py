@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from twin import gears as gearlib
-from twin.battery_solver import simulate_power_profile
+from twin.backward.battery_solver import simulate_power_profile
 from twin.gears import resolve_strategy
 from twin.components import Components, build_components
 from twin.config import VehicleParams

@@ -64,7 +64,7 @@ def command_text(args: argparse.Namespace) -> str:
 
 def _run_rows(runs: list[Any], before: list[dict[str, Any]], after: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """Per run: the validation figures before and after the fit."""
-    from twin.calibration import figure_row
+    from twin.lab.calibration import figure_row
 
     table = []
     for run, b, a in zip(runs, before, after):
@@ -76,13 +76,13 @@ def _run_rows(runs: list[Any], before: list[dict[str, Any]], after: list[dict[st
 def cmd_calibrate(args: argparse.Namespace) -> int:
     """Read every run, the targets, keys and bounds first; fit; print the before/after tables; write the file.
     Without --fit (targets only) the targets are evaluated for the parameter set as given."""
-    from twin import calibration
+    from twin.lab import calibration
     from twin.cli.common import check_outputs, write_file_output
     from twin.cli.validate import params_for_run
     from twin.config import load_vehicle
     from twin.errors import TwinInputError
     from twin.io import claim_output, to_json
-    from twin.measured import read_measured
+    from twin.lab.measured import read_measured
 
     if not args.measured and args.targets is None:
         raise TwinInputError("calibrate: give MEASURED runs, --targets FILE, or both")
@@ -113,7 +113,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         check_scene(args.scene, base)
     targets = None
     if args.targets is not None:
-        from twin import targets as tg
+        from twin.lab import targets as tg
 
         targets = tg.load_targets(args.targets, base)
     runs = [read_measured(m) for m in args.measured]
@@ -182,7 +182,7 @@ def _write_plots(plots: Any, fit: dict[str, Any], runs: list[Any], before: list[
     """Fill the --plots folder under its temporary name, then rename it into place."""
     import matplotlib.pyplot as plt
 
-    from twin import calibration
+    from twin.lab import calibration
     from twin.io import save_figure, to_json, write_text
 
     out = plots.tmp
@@ -231,7 +231,7 @@ def forward_check_text(check: dict[str, Any]) -> str:
 
 
 def _targets_text(rows: list[dict[str, Any]], with_before: bool) -> str:
-    from twin.targets import format_table, met_summary
+    from twin.lab.targets import format_table, met_summary
 
     return (format_table(rows, with_before) + "\n  " + met_summary(rows)
             + " ('r': (model - target) / sigma, 0 on the allowed side of a bound)")
@@ -239,7 +239,7 @@ def _targets_text(rows: list[dict[str, Any]], with_before: bool) -> str:
 
 def _print_targets_only(args: argparse.Namespace, targets: Any, base: Any) -> int:
     """No --fit: the targets evaluated for the parameter set as given."""
-    from twin import targets as tg
+    from twin.lab import targets as tg
     from twin.io import to_json
 
     rows = tg.table(targets, base)
@@ -253,7 +253,7 @@ def _print_targets_only(args: argparse.Namespace, targets: Any, base: Any) -> in
 
 def register(subparsers: Any) -> argparse.ArgumentParser:
     """Add the `calibrate` command."""
-    from twin.calibration import FORWARD_CHECK_TOLERANCE_PCT
+    from twin.lab.calibration import FORWARD_CHECK_TOLERANCE_PCT
 
     p = subparsers.add_parser(
         "calibrate", help="fit parameters to measured runs and scalar targets (bounded robust least squares, "

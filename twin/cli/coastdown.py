@@ -14,11 +14,11 @@ def fit_measured(paths: list[str], args: argparse.Namespace, band_kmh: float) ->
     then --params / --set / --fr), the equivalent mass --mass or the van's in neutral.
 
     Returns:
-        The runs (`twin.measured.MeasuredRun`), their parameters and `twin.coastdown.fit_coastdown`'s result.
+        The runs (`twin.lab.measured.MeasuredRun`), their parameters and `twin.lab.coastdown.fit_coastdown`'s result.
     """
     from twin.cli.validate import params_for_run
-    from twin.coastdown import fit_coastdown
-    from twin.measured import read_measured
+    from twin.lab.coastdown import fit_coastdown
+    from twin.lab.measured import read_measured
     from twin.physics.vehicle import neutral_equivalent_mass_kg
 
     runs = [read_measured(m) for m in paths]
@@ -30,7 +30,7 @@ def fit_measured(paths: list[str], args: argparse.Namespace, band_kmh: float) ->
 
 def cmd_coastdown(args: argparse.Namespace) -> int:
     """Read every run, fit the coefficients by GTR 15's speed bands, print them in parameter-file form."""
-    from twin.coastdown import params_yaml_text
+    from twin.lab.coastdown import params_yaml_text
     from twin.io import claim_output, to_json
 
     if args.band <= 0:

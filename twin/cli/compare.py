@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from twin import wltc
+from twin.cli import cycles as cli_cycles
 from twin.cli.common import add_vehicle_options, check_outputs, check_scene, emit, load_params_for
 
 
@@ -15,7 +15,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     scene = check_scene(args.scene)
     params = load_params_for(args, args.scene)
-    cycle = wltc.cycle_from_args(args, params)
+    cycle = cli_cycles.cycle_from_args(args, params)
     out = check_outputs(args.out, compare.OUTPUT_FILES, args.force)
     res = compare.run_compare(params, cycle, scene, args.gears)
     public = {k: v for k, v in res.items() if k != "series"}
@@ -31,8 +31,8 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
                                           "driver deviation, integration step, shift transients, brake blending and "
                                           "rotating inertia (rows add up to the total).",
                               epilog="example: twin compare --cycle wltc3b --fr 3.54 --out runs/cmp")
-    p.add_argument("--cycle", required=True, help=wltc.CYCLE_HELP)
-    wltc.add_cycle_options(p)
+    p.add_argument("--cycle", required=True, help=cli_cycles.CYCLE_HELP)
+    cli_cycles.add_cycle_options(p)
     p.add_argument("--scene", default="dyno", help="MJCF scene: a shipped one by name (dyno, road) or a "
                    "path (default dyno)")
     p.add_argument("--gears", metavar="STRATEGY", default=None, help="gear strategy (default: the parameter file's)")

@@ -1,5 +1,5 @@
 """`twin dyno-setting --target F0,F1,F2`: the dyno's set coefficients for a target road load, by GTR 15's
-iterative method on the twin's dyno scene (`twin.dyno_setting`)."""
+iterative method on the twin's dyno scene (`twin.lab.dyno_setting`)."""
 
 from __future__ import annotations
 
@@ -33,7 +33,7 @@ def iteration_table(result: dict[str, Any]) -> str:
 def cmd_dyno_setting(args: argparse.Namespace) -> int:
     """Check every input (nothing is created on a bad one), claim --out, run the procedure, report it."""
     from twin.cli.common import check_scene, load_params_for
-    from twin.dyno_setting import check_inputs, dyno_setting, read_coefficients, setting_yaml_text
+    from twin.lab.dyno_setting import check_inputs, dyno_setting, read_coefficients, setting_yaml_text
     from twin.io import claim_output, to_json
     from twin.physics.road_load import RoadLoadCoefficients
 
@@ -48,7 +48,7 @@ def cmd_dyno_setting(args: argparse.Namespace) -> int:
     measured_fit = measured_set = None
     if args.measured is not None:
         from twin.cli.coastdown import fit_measured
-        from twin.coastdown import BAND_HALF_WIDTH_KPH
+        from twin.lab.coastdown import BAND_HALF_WIDTH_KPH
 
         runs, params, measured_fit = fit_measured(args.measured, args, BAND_HALF_WIDTH_KPH)
         measured_set, set_source = read_coefficients(args.measured_set, "--measured-set", params,
@@ -94,8 +94,8 @@ def cmd_dyno_setting(args: argparse.Namespace) -> int:
 
 def register(subparsers: Any) -> argparse.ArgumentParser:
     """Add the `dyno-setting` command."""
-    from twin.coastdown import TOLERANCE_N
-    from twin.dyno_setting import COAST_FROM_KPH, COAST_TO_KPH, MAX_ITERATIONS
+    from twin.lab.coastdown import TOLERANCE_N
+    from twin.lab.dyno_setting import COAST_FROM_KPH, COAST_TO_KPH, MAX_ITERATIONS
 
     p = subparsers.add_parser(
         "dyno-setting", help="dyno set coefficients for a target road load (GTR 15 Annex 4 §8.1, SAE J2264)",

@@ -6,7 +6,7 @@ import argparse
 import sys
 from typing import Any
 
-from twin import wltc
+from twin.cli import cycles as cli_cycles
 from twin.cli.common import EXIT_ENDED_EARLY, add_vehicle_options, check_outputs, check_scene, load_params_for
 from twin.cli.video import add_video_args, check_video_args, render_run_result
 
@@ -27,7 +27,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     else:
         scene = check_scene(args.scene)  # default: the shipped dyno scene
     params = load_params_for(args, str(scene) if scene is not None else None)
-    cycle = wltc.cycle_from_args(args, params)
+    cycle = cli_cycles.cycle_from_args(args, params)
     # every output is claimed before the simulation: bad paths and existing targets cost no run time
     out = check_outputs(args.out, RUN_FILES, args.force)
     if getattr(args, "video", None):
@@ -73,8 +73,8 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("scene", nargs="?", default=None,
                    help="MJCF scene: a shipped one by name (dyno, road) or a path; default dyno (the backward "
                         "model needs none)")
-    p.add_argument("--cycle", required=True, help=wltc.CYCLE_HELP)
-    wltc.add_cycle_options(p)
+    p.add_argument("--cycle", required=True, help=cli_cycles.CYCLE_HELP)
+    cli_cycles.add_cycle_options(p)
     p.add_argument("--model", choices=["forward", "backward", "both"], default="forward",
                    help="forward: MuJoCo with a PI driver (default); backward: quasi-static, vectorised; "
                         "both: side by side with their differences")

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from twin.cli.common import add_vehicle_options, check_outputs, emit, finite_number, int_at_least, load_params_for
-from twin import wltc
+from twin.cli import cycles as cli_cycles
 from twin.errors import TwinInputError
 from twin.limits import MAX_PROFILES, MAX_REPETITIONS, MAX_SPEED_KMH, MAX_SPEEDS
 
@@ -49,7 +49,7 @@ def parse_speeds_kmh(text: str) -> list[float]:
 
 
 def _cycles(text: str, params: Any = None, args: Any = None) -> list:  # noqa: ANN202 - list[Cycle]
-    from twin.wltc import resolve_cycle
+    from twin.lab.wltc import resolve_cycle
 
     names = [s.strip() for s in str(text).split(",")]
     if not any(names) or any(not n for n in names):
@@ -254,7 +254,7 @@ def register(subparsers: Any) -> None:
             "twin sweep --fr 3.0:5.0:0.05 --cycle nedc,wltc2,wltc3b --json")
     _fr_option(p, DEFAULT_SWEEP_FR)
     p.add_argument("--cycle", default="nedc,wltc2,wltc3b", help="comma list of cycles (default nedc,wltc2,wltc3b)")
-    wltc.add_cycle_options(p)
+    cli_cycles.add_cycle_options(p)
     _model_opts(p)
     _executor_opts(p)
     _outputs(p, sweep.OUTPUT_FILES)
@@ -264,7 +264,7 @@ def register(subparsers: Any) -> None:
             "twin grades --profiles 80 --fr 4.3,3.54 --cycle wltc3b --seed 1")
     _fr_option(p, DEFAULT_PAIR_FR)
     p.add_argument("--cycle", default="wltc3b", help="the cycle (default wltc3b)")
-    wltc.add_cycle_options(p)
+    cli_cycles.add_cycle_options(p)
     p.add_argument("--profiles", type=int_at_least(1, "--profiles", MAX_PROFILES), default=80,
                    help=f"grade profiles (default 80, at most {MAX_PROFILES})")
     p.add_argument("--seed", type=int_at_least(0, "--seed"), default=1, help="seed of the profile set (default 1)")
@@ -302,7 +302,7 @@ def register(subparsers: Any) -> None:
             "twin range --cycle wltc3b --fr 4.3")
     _fr_option(p, "4.3")
     p.add_argument("--cycle", default="wltc3b", help="the cycle to repeat (default wltc3b)")
-    wltc.add_cycle_options(p)
+    cli_cycles.add_cycle_options(p)
     p.add_argument("--max-repetitions", dest="max_repetitions",
                    type=int_at_least(1, "--max-repetitions", MAX_REPETITIONS),
                    default=500, help="stop after this many repetitions at the latest (default 500)")

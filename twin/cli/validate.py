@@ -43,9 +43,9 @@ def check_out_dir(out: str | None, force: bool):  # noqa: ANN201 - twin.io.Outpu
 
 def cmd_validate(args: argparse.Namespace) -> int:
     """Read and check every run (and its parameters) first, then run the model on each and compare."""
-    from twin import validation
+    from twin.lab import validation
     from twin.io import save_figure, to_json, write_text
-    from twin.measured import read_measured
+    from twin.lab.measured import read_measured
 
     if args.smooth is not None and args.smooth < 0:
         raise TwinInputError(f"--smooth must be >= 0 s, got {args.smooth:g}")

@@ -42,7 +42,7 @@ from twin.results import RunResult, cannot_follow, energy_audit, make_summary
 from twin.components import build_components
 from twin.config import VehicleParams
 from twin.cycles import Cycle
-from twin.metrics import gtr15_drive_quality, j2951_metrics, trace_tolerance
+from twin.lab.metrics import gtr15_drive_quality, j2951_metrics, trace_tolerance
 from twin.physics import battery as batt
 from twin.physics import driveline, road_load
 from twin.physics.braking import regen_fade

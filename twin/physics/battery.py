@@ -1,7 +1,7 @@
 """Traction battery: the Tremblay-Dessaint Li-ion pack model (study Sec. 4.2, eq. 9 and 10).
 
 Every equation of the pack has its one home here; the backward model's profile solver
-(:mod:`twin.battery_solver`) and the forward model's step loop both call them.
+(:mod:`twin.backward.battery_solver`) and the forward model's step loop both call them.
 
 * :class:`TremblayParams`, :func:`tremblay_params_from_datasheet`, :func:`tremblay_params`: the model
   constants (E0, K, A, B, Q, R, tau), fitted exactly to three datasheet points.

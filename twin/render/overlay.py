@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from twin.metrics import tolerance_band_kmh as metrics_band
+from twin.lab.metrics import tolerance_band_kmh as metrics_band
 from twin.units import MPS_TO_KPH
 
 if TYPE_CHECKING:

@@ -1,7 +1,7 @@
 """The cycles the study drove against the cycles a test lab would drive (GTR 15 Annex 1), for `twin report`.
 
 The study drove WLTC-2 and WLTC-3 as published. A lab adapts the WLTC to the vehicle: the class the
-regulation assigns it, downscaled and capped as Annex 1 prescribes (`twin.wltc`). For each trace this
+regulation assigns it, downscaled and capped as Annex 1 prescribes (`twin.lab.wltc`). For each trace this
 module runs both models and reports how well the van follows it: the backward model's seconds it cannot
 do (and where), the forward driver's time outside the GTR 15 band and the SAE J2951 indices IWR and
 RMSSE against their GTR 15 limits.
@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from twin import wltc
+from twin.lab import wltc
 from twin.backward import run_backward
 from twin.config import VehicleParams
 from twin.cycles import Cycle, load_cycle

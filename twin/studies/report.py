@@ -313,7 +313,7 @@ def fitted_by(path: Any) -> str | None:
 def study_fit(params: VehicleParams, gear_strategy: str | None = None) -> dict[str, Any]:
     """The study-fit van (models/van/study_fit.yaml) beside `params` on the study's targets
     (models/van/study_targets.yaml), and the savings it predicts per cycle."""
-    from twin import targets as tg
+    from twin.lab import targets as tg
     from twin.config import load_vehicle
     from twin.resources import study_fit_path, study_targets_path
 

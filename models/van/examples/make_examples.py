@@ -13,7 +13,7 @@ from pathlib import Path
 import twin
 from twin.forward import coastdown, run_forward
 from twin.io import write_text
-from twin.synthetic import coastdown_frame, measured_frame, write_measured_csv
+from twin.lab.synthetic import coastdown_frame, measured_frame, write_measured_csv
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent.parent.parent
@@ -27,7 +27,7 @@ def main() -> None:
                        "synthetic: the twin's forward model on the NEDC at final ratio 4.3, 2 Hz, with sensor noise "
                        "(made by models/van/examples/make_examples.py)")
     write_text(HERE / "measured_nedc.yaml",
-               "# what the CSV cannot say (see twin/measured.py)\n"
+               "# what the CSV cannot say (see twin/lab/measured.py)\n"
                "cycle: nedc              # phases by time\n"
                "final_ratio: 4.3\n"
                "params: ../params.yaml\n"

@@ -1,4 +1,4 @@
-# what the CSV cannot say (see twin/measured.py)
+# what the CSV cannot say (see twin/lab/measured.py)
 cycle: nedc              # phases by time
 final_ratio: 4.3
 params: ../params.yaml

@@ -22,7 +22,7 @@ DEFAULT_NOISE = {"speed_kmh": 0.05, "battery_voltage_v": 0.2, "battery_current_a
 def measured_frame(result: Any, rate_hz: float = 10.0, noise: dict[str, float] | None = None, seed: int = 0,
                    current_offset_a: float = 0.0, dropout: tuple[str, float, float] | None = None,
                    with_gear: bool = True):  # noqa: ANN201 - pandas DataFrame
-    """A model result sampled at `rate_hz` as a measured-run table (columns named as `twin.measured` reads).
+    """A model result sampled at `rate_hz` as a measured-run table (columns named as `twin.lab.measured` reads).
 
     Args:
         result: a `RunResult` (forward or backward); its step values are sampled at the DAQ times.

@@ -28,7 +28,7 @@ from twin.config import VehicleParams
 from twin.cycles import Cycle
 from twin.errors import TwinInputError
 from twin.gears import Prescribed
-from twin.measured import STANDSTILL_NOISE_KPH, MeasuredRun, builtin_cycle_gears
+from twin.lab.measured import STANDSTILL_NOISE_KPH, MeasuredRun, builtin_cycle_gears
 from twin.runs import check_model, run_model
 from twin.units import J_TO_WH, KPH_TO_MPS, MPS_TO_KPH
 

@@ -466,7 +466,7 @@ def resolve_cycle(text: str, params: VehicleParams | None = None, downscale: str
     return adapt_cycle(text, params, downscale, cap).cycle
 
 
-# -------------------------------------------------------------------------------- command-line text
+# -------------------------------------------------------------------------------- text and tables
 
 
 def vehicle_report(params: VehicleParams) -> dict[str, Any]:
@@ -536,74 +536,9 @@ def cycle_csv_text(cycle: Cycle) -> str:
     return "\n".join(rows) + "\n"
 
 
-# ------------------------------------------------------------------------------------- CLI helpers
-# Thin glue for the command line: the parser options and handlers live here so that the CLI modules
-# only register them (their structure is being reorganised).
-
-CYCLE_HELP = ("the cycle: nedc, wltc1, wltc2, wltc3a, wltc3b (= wltc3), a CSV path, or wltc = the WLTC that GTR 15 "
-              "Annex 1 assigns this van, downscaled and capped as it prescribes")
-
-
-def add_cycle_options(p: Any) -> None:
-    """Add `--downscale auto|F` and `--cap auto|KMH` to an argparse parser that takes `--cycle`."""
-    g = p.add_argument_group("WLTC adaptation (GTR 15 Annex 1)")
-    g.add_argument("--downscale", metavar="auto|F", default=None,
-                   help="downscale a WLTC (§8): auto = f_dsc of §8.3 for this van, or a factor in [0, 1)")
-    g.add_argument("--cap", metavar="auto|KMH", default=None,
-                   help="capped speed on a WLTC (§9): auto = the van's v_max when the trace is faster, or km/h")
-
-
-def cycle_from_args(args: Any, params: VehicleParams | None) -> Cycle:
-    """The Cycle that `--cycle` (with `--downscale`/`--cap` where the parser has them) names."""
-    return resolve_cycle(args.cycle, params, getattr(args, "downscale", None), getattr(args, "cap", None))
-
-
 def cycle_summary(cycle: Cycle) -> dict[str, Any]:
     """Name, provenance, duration, distance, top speed and phases of a cycle (for `--show`)."""
     return {"name": cycle.name, "source": cycle.source, "duration_s": cycle.duration_s,
             "distance_km": cycle.distance_m / 1000.0, "max_speed_kmh": cycle.max_speed_mps * MPS_TO_KPH,
             "phases": [{"label": p.label, "t_start_s": p.t_start_s, "t_end_s": p.t_end_s,
                         "distance_km": p.distance_m / 1000.0} for p in cycle.phases()]}
-
-
-def cycles_command(args: Any, load_params: Any) -> int:
-    """`twin cycles --vehicle` / `twin cycles --show NAME [--csv] [--downscale ..] [--cap ..]`.
-
-    Args:
-        args: the parsed namespace (vehicle, show, csv, json, downscale, cap, and the parameter options).
-        load_params: callable(args) -> VehicleParams (the CLI's --params/--set/--fr handling).
-    """
-    from twin.io import to_json
-
-    if args.vehicle:
-        if args.show or args.csv:
-            raise TwinInputError("--vehicle cannot be combined with --show/--csv")
-        params = load_params(args)
-        print(to_json(vehicle_report(params)) if args.json else vehicle_text(params))
-        return 0
-    if not args.show:
-        raise TwinInputError("--csv, --downscale and --cap need --show NAME")
-    needs_params = args.show.strip().lower() == "wltc" or "auto" in (str(args.downscale).lower(), str(args.cap).lower())
-    params = load_params(args) if needs_params else None
-    cycle = resolve_cycle(args.show, params, args.downscale, args.cap)
-    if args.csv:
-        print(cycle_csv_text(cycle), end="")
-    elif args.json:
-        print(to_json(cycle_summary(cycle)))
-    else:
-        s = cycle_summary(cycle)
-        print(f"{s['name']}: {s['source']}")
-        print(f"{s['duration_s']:.0f} s, {s['distance_km']:.3f} km, top {s['max_speed_kmh']:.1f} km/h")
-        for ph in s["phases"]:
-            print(f"  {ph['label'] or '-':<11} {ph['t_start_s']:>6.0f}-{ph['t_end_s']:<6.0f} s  {ph['distance_km']:.3f} km")
-    return 0
-
-
-def add_cycles_command_options(p: Any) -> None:
-    """The options `twin cycles` gains: --vehicle, --show NAME, --csv, and the adaptations."""
-    p.add_argument("--vehicle", action="store_true",
-                   help="the van's PMR, WLTC class, f_dsc per class, v_max and capped speed (GTR 15 Annex 1)")
-    p.add_argument("--show", metavar="NAME", default=None,
-                   help="one cycle (a name, a CSV path, or wltc = the assigned, adapted WLTC)")
-    p.add_argument("--csv", action="store_true", help="with --show: print the trace as CSV (time_s, speed_kmh, phase)")
-    add_cycle_options(p)

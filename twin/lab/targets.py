@@ -418,7 +418,7 @@ def format_table(rows: list[dict[str, Any]], with_before: bool = True) -> str:
 
 
 class TargetResiduals:
-    """A residual block for `twin.calibration.calibrate`: the targets' residuals for the fitted keys applied to
+    """A residual block for `twin.lab.calibration.calibrate`: the targets' residuals for the fitted keys applied to
     `base` (the parameter set of the command line)."""
 
     def __init__(self, ts: TargetSet, base: VehicleParams) -> None:

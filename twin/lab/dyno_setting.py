@@ -7,7 +7,7 @@ rollers' bearings lose). The target is the road load measured on the road (`twin
 procedure, with coefficient triples (f0 [N], f1 [N/(m/s)], f2 [N/(m/s)^2], the parameter file's units):
 
 0. a first coast-down on the dyno at a known setting S_0, fitted to M_0 by the speed bands of
-   `twin.coastdown`: either a measured run (the setting it was made at is given) or the twin's dyno
+   `twin.lab.coastdown`: either a measured run (the setting it was made at is given) or the twin's dyno
    scene at GTR 15's single-axis start S_0 = (0.5 A_t, 0.2 B_t, C_t). The van's loss is L = M_0 - S_0;
 1. S_1 = T - L (the same as GTR 15's update S_1 = S_0 + (T - M_0));
 2. coast the twin's van down on its dyno scene (the forward MuJoCo model, neutral) at S_k, fit M_k;
@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from twin.coastdown import TOLERANCE_N, fit_coastdown
+from twin.lab.coastdown import TOLERANCE_N, fit_coastdown
 from twin.config import VehicleParams
 from twin.errors import TwinInputError
 from twin.physics.road_load import RoadLoadCoefficients, road_load_coefficients, road_load_force_n
@@ -188,7 +188,7 @@ def simulated_coast(params: VehicleParams, scene: str | Path, setting: RoadLoadC
                     wheel_drag: RoadLoadCoefficients | None = None, v0_kph: float = COAST_FROM_KPH,
                     v1_kph: float = COAST_TO_KPH) -> dict[str, Any]:
     """A coast-down of the twin's van on a dyno scene with the absorber at `setting`, fitted by the speed
-    bands (`twin.coastdown.fit_coastdown`, the van's equivalent mass in neutral).
+    bands (`twin.lab.coastdown.fit_coastdown`, the van's equivalent mass in neutral).
 
     Raises:
         TwinInputError: a coast that covers fewer than 4 bands.
@@ -278,7 +278,7 @@ def dyno_setting(params: VehicleParams, target: RoadLoadCoefficients, scene: str
     out.update(iterations=rows, n_corrections=last["iteration"],
                converged=last["iteration"] >= 1 and last["within_tolerance"], set=dict(last["set"]),
                method="GTR 15 Annex 4 §8.1 iterative method: S_k+1 = S_k - (M_k - T), coasts fitted by the speed "
-                      "bands of Annex 4 §4.3 (twin.coastdown)")
+                      "bands of Annex 4 §4.3 (twin.lab.coastdown)")
     return out
 
 

@@ -3,7 +3,7 @@
 The backward model (fast) is driven along each run's measured speed exactly as `twin validate` does;
 the residuals are model minus test on the measured samples, per channel scaled by a fixed typical error
 (battery power 100 W, current 1 A, wheel force 20 N) so that the channels weigh alike; dropouts are left
-out. Extra residual blocks (`extra`: e.g. `twin.targets.TargetResiduals`, scalar targets in standard
+out. Extra residual blocks (`extra`: e.g. `twin.lab.targets.TargetResiduals`, scalar targets in standard
 deviations) join them: each block has a `base` parameter set, the fitted keys are applied to it and its
 `residuals(params)` are appended. `scipy.optimize.least_squares` (trust-region reflective, `soft_l1`
 loss) fits the chosen dotted keys of the parameter file, jointly over every run (each run keeps its own
@@ -27,7 +27,7 @@ import numpy as np
 
 from twin.config import VehicleParams, apply_overrides, to_dict
 from twin.errors import TwinInputError
-from twin.measured import MeasuredRun
+from twin.lab.measured import MeasuredRun
 
 RESIDUAL_SCALES = {"battery_power_w": 100.0, "battery_current_a": 1.0, "wheel_force_n": 20.0}
 """Typical measurement error per channel: the residuals are divided by it."""
@@ -144,7 +144,7 @@ class _Problem:
 
     def __init__(self, runs: list[MeasuredRun], bases: list[VehicleParams], keys: list[str], smooth_s: float,
                  step_s: float, extra: Sequence[ResidualBlock] = ()) -> None:
-        from twin.validation import driven_cycle, gear_strategy_for, test_channels
+        from twin.lab.validation import driven_cycle, gear_strategy_for, test_channels
 
         self.runs, self.bases, self.keys = runs, bases, keys
         self.extra = list(extra)
@@ -190,12 +190,12 @@ class _Problem:
         return run_backward(self.params_at(i, x), self.cycles[i], self.strategies[i], repair=False)
 
     def figures(self, x: np.ndarray) -> list[dict[str, Any]]:
-        from twin.validation import compare
+        from twin.lab.validation import compare
 
         return [compare(run, self.result_at(i, x)) for i, run in enumerate(self.runs)]
 
     def _model_samples(self, i: int, res: Any) -> dict[str, np.ndarray]:
-        from twin.validation import model_at_samples, result_index
+        from twin.lab.validation import model_at_samples, result_index
 
         t_model = np.asarray(res.series["time_s"], dtype=float)
         cached = self._index[i]
@@ -312,12 +312,12 @@ def forward_check(prob: _Problem, x_start: np.ndarray, x_fit: np.ndarray, backwa
                   ) -> dict[str, Any]:
     """The start and fitted sets on the forward model, run by run, against the backward figures.
 
-    Each run is validated as `twin validate --model forward` does it (`twin.validation.validate_run`:
+    Each run is validated as `twin validate --model forward` does it (`twin.lab.validation.validate_run`:
     the run's gears, the forward model's own speed averaging, no look-ahead). A run confirms the fit when
     the forward model with the fitted set misses its net battery energy by at most `tolerance_pct`;
     the check confirms it when every run that logs battery power does (None: no run does).
     """
-    from twin.validation import validate_run
+    from twin.lab.validation import validate_run
 
     rows = []
     for i, run in enumerate(prob.runs):
@@ -341,7 +341,7 @@ def forward_check(prob: _Problem, x_start: np.ndarray, x_fit: np.ndarray, backwa
 
 def before_after_figure(name: str, before: dict[str, Any], after: dict[str, Any]):  # noqa: ANN201 - Figure
     """One run, before and after the fit: battery power (test, model at the start, model fitted) over time
-    and its residual (model - test) before and after. `before`/`after` are `twin.validation.compare`
+    and its residual (model - test) before and after. `before`/`after` are `twin.lab.validation.compare`
     results of the same run (their `series`)."""
     import matplotlib
 
@@ -378,7 +378,7 @@ def before_after_figure(name: str, before: dict[str, Any], after: dict[str, Any]
 
 def targets_figure(rows: list[dict[str, Any]], residual_before: list[float]):  # noqa: ANN201
     """The scalar targets' residuals in standard deviations, before and after the fit (bars), with the
-    1- and 2-sigma lines; `rows` from `twin.targets.table`."""
+    1- and 2-sigma lines; `rows` from `twin.lab.targets.table`."""
     import matplotlib
 
     matplotlib.use("Agg")
