@@ -16,9 +16,15 @@ from twin.cycles import Cycle, load_cycle
 from twin.errors import TwinInputError
 from twin.io import write_run_dir
 from twin.results import RunResult
-from twin.runs import run_model, truncate_cycle  # noqa: F401 - truncate_cycle kept for scripts
+from twin.runs import run_model, truncate_cycle  # noqa: F401 - truncate_cycle: the name scripts know
 
-write_results = write_run_dir  # the run-folder writer lives in twin.io; this name is kept for scripts
+
+def write_results(out_dir: str | os.PathLike[str], results: list[RunResult], params: VehicleParams) -> list[Any]:
+    """The run folder of `twin run --out` (`twin.io.write_run_dir` with the figures of `twin.plots`)."""
+    from twin.plots import RUN_FIGURES
+
+    return write_run_dir(out_dir, results, params, figures=RUN_FIGURES)
+
 
 MODELS = ("forward", "backward", "both")  # twin.runs.MODELS and "both" (backward first)
 

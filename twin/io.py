@@ -268,21 +268,23 @@ def save_figure(fig: Any, path: str | os.PathLike[str]) -> None:
 # ----------------------------------------------------------------------------------------------- run folders
 
 
-def write_run_dir(out_dir: str | os.PathLike[str], results: Sequence[Any], params: Any) -> list[Path]:
-    """Write timeseries CSV, summary JSON, effective parameters, plots and extra files of each result.
+def write_run_dir(out_dir: str | os.PathLike[str], results: Sequence[Any], params: Any,
+                  figures: Sequence[tuple[str, Callable[[Any, str], Any]]] = ()) -> list[Path]:
+    """Write timeseries CSV, summary JSON, effective parameters, figures and extra files of each result.
 
-    With one result the files go straight into `out_dir`; with several, into `out_dir/<model>/`.
+    With one result the files go straight into `out_dir`; with several, into `out_dir/<model>/`. This
+    module draws nothing: the figures are made by the callables the caller passes (`twin.plots.RUN_FIGURES`
+    for the run folder of `twin run`), each saved as PNG with `save_figure`.
 
     Args:
         out_dir: the run folder (created if missing).
         results: the `RunResult`s of `twin.api.run`.
         params: the parameters of the run, written when a result carries none of its own.
+        figures: (file name, make(series, title) -> matplotlib Figure) per figure.
 
     Returns:
         The folder of each result.
     """
-    from twin import plots
-
     out = Path(out_dir)
     written = []
     for res in results:
@@ -292,8 +294,7 @@ def write_run_dir(out_dir: str | os.PathLike[str], results: Sequence[Any], param
         write_text(d / "summary.json", to_json(res.summary) + "\n")
         write_params(d, res.params or params)
         title = f"{res.summary['model']} - {res.summary['cycle']} - final ratio {res.summary['final_ratio']:g}"
-        for name, make in (("speed.png", plots.speed_figure), ("power.png", plots.power_figure),
-                           ("soc.png", plots.soc_figure)):
+        for name, make in figures:
             save_figure(make(res.series, title), d / name)
         for name, writer in res.extras.get("files", {}).items():
             writer(d / name)

@@ -84,3 +84,6 @@ def soc_figure(series: dict[str, np.ndarray], title: str = ""):  # noqa: ANN201
     ax2.grid(alpha=0.3)
     return fig
 
+
+RUN_FIGURES = (("speed.png", speed_figure), ("power.png", power_figure), ("soc.png", soc_figure))
+"""The figures of a run folder (`twin.io.write_run_dir(..., figures=RUN_FIGURES)`): file name, maker."""
