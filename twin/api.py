@@ -21,9 +21,9 @@ from twin.runs import run_model, truncate_cycle  # noqa: F401 - truncate_cycle: 
 
 def write_results(out_dir: str | os.PathLike[str], results: list[RunResult], params: VehicleParams) -> list[Any]:
     """The run folder of `twin run --out` (`twin.io.write_run_dir` with the figures of `twin.plots`)."""
-    from twin.plots import RUN_FIGURES
+    from twin.plots import run_figures
 
-    return write_run_dir(out_dir, results, params, figures=RUN_FIGURES)
+    return write_run_dir(out_dir, results, params, figures=run_figures())
 
 
 MODELS = ("forward", "backward", "both")  # twin.runs.MODELS and "both" (backward first)

@@ -18,6 +18,11 @@ from twin.units import KPH_TO_MPS, MPS_TO_KPH, RAD_S_TO_RPM
 from twin.lab.wltc import class_by_pmr, pmr_w_per_kg
 
 
+BASE_SPEED_REL_TOL = 0.01
+"""`motor.loss_model.base_speed_rad_s` may differ from peak_power_w / peak_torque_nm by this fraction (the
+file rounds it to 188.5 rad/s) before `twin check` names it a conflict."""
+
+
 def derived_figures(p: VehicleParams) -> dict[str, Any]:
     """The numbers `twin check` prints (also returned as JSON)."""
     c = build_components(p)
@@ -103,4 +108,10 @@ def conflicts(p: VehicleParams, fig: dict[str, Any] | None = None) -> list[str]:
         out.append(f"the motor's stated operating range {lo:.0f}-{hi:.0f} V reaches far above the pack's open-circuit "
                    f"voltage at full charge, E0 + A = {v_oc_full:.1f} V ({p.battery.nominal_voltage_v:.0f} V nominal "
                    f"pack): only the range up to {v_oc_full:.0f} V is ever used")
+    w_corner = p.motor.peak_power_w / p.motor.peak_torque_nm  # where the envelope turns from torque to power
+    w_base = p.motor.loss_model.base_speed_rad_s
+    if abs(w_base - w_corner) > BASE_SPEED_REL_TOL * w_corner:
+        out.append(f"the loss model's base speed {w_base:g} rad/s ({w_base * RAD_S_TO_RPM:.0f} rpm) is not the "
+                   f"envelope's corner, peak power / peak torque = {w_corner:.2f} rad/s "
+                   f"({w_corner * RAD_S_TO_RPM:.0f} rpm): field weakening then starts elsewhere than the power limit")
     return out

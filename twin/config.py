@@ -21,7 +21,7 @@ from typing import Any
 
 import yaml
 
-from twin.errors import TwinInputError
+from twin.errors import TwinInputError, param
 
 SCHEMA_VERSION = 1
 
@@ -306,6 +306,7 @@ class StudyFigures:
     the twin's results beside them. Per-cycle figures are keyed by cycle name, per-axle ones by final ratio.
     """
 
+    final_ratios: tuple[float, ...] = _positive()
     max_torque_nm: float = _positive()
     max_speed_kph: float = _positive()
     top_speed_kph_by_final_ratio: dict[float, float] = _positive()
@@ -324,6 +325,9 @@ class StudyFigures:
     grade_profiles_per_ratio: int = _rng(1)
 
     def _check(self, path: str) -> None:
+        if len(self.final_ratios) != 2 or self.final_ratios[0] == self.final_ratios[1]:
+            raise TwinInputError(f"{path}final_ratios.value must be two different final ratios [original, new], "
+                                 f"got {list(self.final_ratios)}")
         for key in ("motor_voltage_range_v", "saving_range_pct"):
             lo_hi = getattr(self, key)
             if len(lo_hi) != 2 or not lo_hi[0] < lo_hi[1]:
@@ -590,10 +594,10 @@ def _set_dotted(raw: dict, dotted: str, value: Any) -> None:
         here = ".".join(keys[: depth + 1])
         if not isinstance(node, dict) or key not in node:
             valid = ", ".join(sorted(node)) if isinstance(node, dict) else "(none: not a section)"
-            raise TwinInputError(f"--set: unknown key '{here}' (valid keys here: {valid})")
+            raise TwinInputError(f"{param('overrides')}: unknown key '{here}' (valid keys here: {valid})")
         if depth == len(keys) - 1:
             if isinstance(node[key], dict):
-                raise TwinInputError(f"--set: '{here}' is a section, name one of its keys")
+                raise TwinInputError(f"{param('overrides')}: '{here}' is a section, name one of its keys")
             node[key] = value
         else:
             node = node[key]
@@ -604,13 +608,13 @@ def parse_override(text: str) -> tuple[str, Any]:
     key, sep, value = text.partition("=")
     key = key.strip()
     if not sep or not key:
-        raise TwinInputError(f"--set expects dotted.key=value, got {text!r}")
+        raise TwinInputError(f"{param('overrides')} expects dotted.key=value, got {text!r}")
     try:  # the parameter files' loader: `1e3` is a number, aliases and huge integers are refused
-        parsed = _load_params_yaml(value, f"--set {key}") if value.strip() else None
+        parsed = _load_params_yaml(value, f"{param('overrides')} {key}") if value.strip() else None
     except yaml.YAMLError:
-        raise TwinInputError(f"--set {key}: cannot read value {value!r}") from None
+        raise TwinInputError(f"{param('overrides')} {key}: cannot read value {value!r}") from None
     except RecursionError:
-        raise TwinInputError(f"--set {key}: value nested too deeply") from None
+        raise TwinInputError(f"{param('overrides')} {key}: value nested too deeply") from None
     return key, parsed
 
 

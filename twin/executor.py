@@ -31,7 +31,7 @@ from contextlib import contextmanager
 from typing import Any, Iterator, Protocol
 from urllib.parse import urlsplit
 
-from twin.errors import TwinInputError
+from twin.errors import TwinInputError, param
 
 __all__ = ["DaskExecutor", "Executor", "LocalExecutor", "SerialExecutor", "make_executor"]
 
@@ -122,7 +122,7 @@ class LocalExecutor(_Base):
 
     def __init__(self, max_workers: int | None = None, progress: bool | None = None, desc: str = "runs") -> None:
         if max_workers is not None and int(max_workers) < 1:
-            raise TwinInputError(f"--workers must be at least 1, got {max_workers}")
+            raise TwinInputError(f"{param('max_workers')} must be at least 1, got {max_workers}")
         self.n_workers = int(max_workers) if max_workers is not None else (os.cpu_count() or 1)
         self._disable = None if progress is None else not progress
         self._desc = desc
@@ -180,9 +180,9 @@ def _probe_tcp(address: str, timeout_s: float) -> None:
     try:
         host, port = parts.hostname, parts.port
     except ValueError:
-        raise TwinInputError(f"--dask: malformed scheduler address {address!r} (expected tcp://HOST:PORT)") from None
+        raise TwinInputError(f"{param('address')}: malformed scheduler address {address!r} (expected tcp://HOST:PORT)") from None
     if not host or port is None:
-        raise TwinInputError(f"--dask: malformed scheduler address {address!r} (expected tcp://HOST:PORT)")
+        raise TwinInputError(f"{param('address')}: malformed scheduler address {address!r} (expected tcp://HOST:PORT)")
     try:
         with socket.create_connection((host, port), timeout=timeout_s):
             pass
@@ -209,7 +209,7 @@ class DaskExecutor(_Base):
     def __init__(self, address: str, timeout_s: float = 10.0, progress: bool | None = None,
                  desc: str = "runs") -> None:
         if not (timeout_s > 0):
-            raise TwinInputError(f"--dask-timeout must be > 0 s, got {timeout_s!r}")
+            raise TwinInputError(f"{param('timeout_s')} must be > 0 s, got {timeout_s!r}")
         try:
             from dask.distributed import Client
         except ImportError:
@@ -288,10 +288,10 @@ def make_executor(dask_address: str | None = None, workers: int | None = None, d
         desc: progress-bar label.
 
     Raises:
-        TwinInputError: both --dask and --workers given, or an executor cannot be made.
+        TwinInputError: both `dask_address` and `workers` given, or an executor cannot be made.
     """
     if dask_address and workers is not None:
-        raise TwinInputError("--dask and --workers exclude each other (the Dask cluster has its own workers)")
+        raise TwinInputError(f"{param('dask_address')} and {param('workers')} exclude each other (the Dask cluster has its own workers)")
     if dask_address:
         return DaskExecutor(dask_address, timeout_s=timeout_s, desc=desc)
     if workers is not None:

@@ -24,7 +24,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from twin.errors import TwinInputError
+from twin.errors import TwinInputError, param
 
 
 def _jsonable(x: Any) -> Any:
@@ -174,10 +174,10 @@ def claim_output(path: str | os.PathLike[str] | None, *, flag: str, folder: bool
         if not folder and p.is_dir():
             raise TwinInputError(f"{flag} '{p}' is a folder, not a file")
         if not force:
-            raise TwinInputError(f"{flag} '{p}' exists (pass --force to replace it)")
+            raise TwinInputError(f"{flag} '{p}' exists (pass {param('force')} to replace it)")
         if folder and not _looks_like_output(p, known):
             raise TwinInputError(f"{flag} '{p}' is a folder that holds no results of the twin; "
-                                 "it is not replaced, even with --force (name a new folder)")
+                                 f"it is not replaced, even with {param('force')} (name a new folder)")
     try:
         p.parent.mkdir(parents=True, exist_ok=True)
         if not p.exists():  # try the name itself: too long, bad characters, read-only file system
@@ -227,7 +227,7 @@ def check_writable_file(path: str | os.PathLike[str], force: bool = True) -> Pat
     if p.exists() and p.is_dir():
         raise TwinInputError(f"output file '{p}' is a folder")
     if p.exists() and not force:
-        raise TwinInputError(f"output file '{p}' exists (pass --force to overwrite)")
+        raise TwinInputError(f"output file '{p}' exists (pass {param('force')} to overwrite)")
     parent = p.parent if str(p.parent) else Path(".")
     if not parent.is_dir():
         raise TwinInputError(f"output folder '{parent}' does not exist")
@@ -273,7 +273,7 @@ def write_run_dir(out_dir: str | os.PathLike[str], results: Sequence[Any], param
     """Write timeseries CSV, summary JSON, effective parameters, figures and extra files of each result.
 
     With one result the files go straight into `out_dir`; with several, into `out_dir/<model>/`. This
-    module draws nothing: the figures are made by the callables the caller passes (`twin.plots.RUN_FIGURES`
+    module draws nothing: the figures are made by the callables the caller passes (`twin.plots.run_figures()`
     for the run folder of `twin run`), each saved as PNG with `save_figure`.
 
     Args:
@@ -347,8 +347,8 @@ def find_trajectory(run_dir: str | os.PathLike[str]) -> Path:
     nested = run_dir / "forward" / "trajectory.npz"
     if nested.is_file():  # `twin run --model both --out DIR` puts each model in its own folder
         return nested
-    raise TwinInputError(f"'{run_dir}' has no trajectory.npz: save a run with `twin run SCENE --cycle NAME --out "
-                         f"{run_dir}` (forward model) first")
+    raise TwinInputError(f"'{run_dir}' has no trajectory.npz: save a forward run with its output folder there "
+                         f"(`twin run` with {param('out')} {run_dir}) first")
 
 
 def read_summary(folder: str | os.PathLike[str]) -> dict[str, Any]:
@@ -394,8 +394,8 @@ def load_run_params(folder: str | os.PathLike[str]):  # noqa: ANN201 - twin.conf
     folder = Path(folder)
     path = folder / "params.yaml"
     if not path.is_file():
-        raise TwinInputError(f"'{folder}' has no params.yaml (the parameters of the run); it is written by "
-                             "`twin run ... --out`")
+        raise TwinInputError(f"'{folder}' has no params.yaml (the parameters of the run); a run folder gets it "
+                             f"from `twin run` with {param('out')}")
     raw = read_yaml(path)
     params = params_from_mapping(raw, base_dir=folder.resolve())
     if not params.motor_map_path.is_file():
@@ -411,7 +411,7 @@ def resolve_scene(recorded: str | None, folder: str | os.PathLike[str]) -> Path:
     """
     folder = Path(folder)
     if not recorded:
-        raise TwinInputError(f"'{folder}/summary.json' records no scene; pass --scene")
+        raise TwinInputError(f"'{folder}/summary.json' records no scene; pass {param('scene')}")
     from twin.resources import scene_path
 
     cand = Path(recorded)
@@ -422,4 +422,4 @@ def resolve_scene(recorded: str | None, folder: str | os.PathLike[str]) -> Path:
         return scene_path(recorded)  # the working folder, then the shipped scenes (by name or relative path)
     except TwinInputError:
         pass
-    raise TwinInputError(f"scene '{recorded}' recorded in '{folder}/summary.json' was not found; pass --scene")
+    raise TwinInputError(f"scene '{recorded}' recorded in '{folder}/summary.json' was not found; pass {param('scene')}")

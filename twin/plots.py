@@ -85,5 +85,6 @@ def soc_figure(series: dict[str, np.ndarray], title: str = ""):  # noqa: ANN201
     return fig
 
 
-RUN_FIGURES = (("speed.png", speed_figure), ("power.png", power_figure), ("soc.png", soc_figure))
-"""The figures of a run folder (`twin.io.write_run_dir(..., figures=RUN_FIGURES)`): file name, maker."""
+def run_figures() -> tuple[tuple[str, Any], ...]:
+    """The figures of a run folder (`twin.io.write_run_dir(..., figures=run_figures())`): file name, maker."""
+    return (("speed.png", speed_figure), ("power.png", power_figure), ("soc.png", soc_figure))

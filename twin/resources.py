@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from twin.errors import TwinInputError
+from twin.errors import TwinInputError, param
 
 __all__ = ["SCENES", "data_root", "params_path", "scene_names", "scene_path", "study_fit_path", "study_targets_path"]
 
@@ -32,7 +32,7 @@ def data_root() -> Path:
         if (root / _PARAMS).is_file():
             return root
     raise TwinInputError("no parameter file found: the twin's model files (models/van/params.yaml) are missing "
-                         "from this installation; pass --params PATH")
+                         f"from this installation; pass {param('params_path')}")
 
 
 def params_path() -> Path:

@@ -52,7 +52,7 @@ motor:
   loss_model:                     # induction motor + inverter loss model, DC bus to shaft (MOTOR.md)
     pole_pairs: 2                 # P Sec. 3: four poles
     n_phases: 3                   # P Sec. 3: three phases
-    base_speed_rad_s: 188.5       # chosen: 1800 rpm, the envelope corner 25.92 kW / 137.5 N m
+    base_speed_rad_s: 188.5       # chosen: 1800 rpm, the envelope corner peak_power_w / peak_torque_nm (188.51; `twin check` checks it)
     torque_constant_nm_per_a: 0.46        # chosen: 137.5 N m at about 300 A RMS
     magnetising_current_a: 45.0           # chosen: about a third of the rated current
     stator_resistance_ohm: 0.0028         # calibrated: rated-point efficiency 0.892 (R_s = R_r)

@@ -4,6 +4,9 @@
 # {value, source}; the source is the figure, table or section of the paper. Units are in the keys;
 # per-cycle figures are keyed by the twin's cycle names, per-axle ones by the final-drive ratio.
 
+final_ratios:
+  value: [4.3, 3.54]
+  source: Sec. 3 and Fig. 4 (the original axle's final ratio, 4.3, and the new axle's, 3.54)
 max_torque_nm:
   value: 691.51
   source: Table 1, "maximum torque" (which shaft is not said)

@@ -76,6 +76,8 @@ targets:
   - {kind: efficiency_pct, speed_kmh: 110, gear: tested, fr: 3.54, figure: [efficiency_peak_pct_at_kph, 110],
      sigma: 3.0, source: "Sec. 7.5, Fig. 15"}
 not_used:
+  - figure: final_ratios
+    why: the two axles the study compares; they say which ratios the studies and the report run, not a result
   - figure: max_torque_nm
     why: a Table 1 input of unstated shaft, read into the envelope of params.yaml (twin check); not a result
   - figure: max_speed_kph

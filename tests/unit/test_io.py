@@ -15,7 +15,7 @@ from twin.config import dump_params
 from twin.cycles import load_cycle
 from twin.errors import TwinInputError
 from twin.io import find_trajectory, load_run_params, read_summary, resolve_scene, to_json, write_run_dir
-from twin.plots import RUN_FIGURES
+from twin.plots import run_figures
 
 
 @pytest.fixture(scope="module")
@@ -24,7 +24,7 @@ def backward_run(van_params):  # noqa: ANN001, ANN201
 
 
 def test_write_then_read_a_run_folder(backward_run, van_params, tmp_path) -> None:  # noqa: ANN001
-    (folder,) = write_run_dir(tmp_path / "run", backward_run, van_params, figures=RUN_FIGURES)
+    (folder,) = write_run_dir(tmp_path / "run", backward_run, van_params, figures=run_figures())
     assert folder == tmp_path / "run"
     names = sorted(p.name for p in folder.iterdir())
     assert names == ["motor_map.csv", "params.yaml", "power.png", "soc.png", "speed.png", "study_figures.yaml",

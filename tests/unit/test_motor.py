@@ -390,3 +390,18 @@ def test_generator_script_reproduces_the_shipped_map_from_params(tmp_path, capsy
     header = Path(out).read_text().splitlines()[:12]
     assert any(f"fixed_loss_w={VAN.motor.loss_model.fixed_loss_w!r}" in ln for ln in header)
     assert Path(out).read_text() == SHIPPED_MAP.read_text()  # the shipped file is the script's output, header too
+
+
+def test_base_speed_is_checked_against_the_envelope_corner() -> None:
+    """`motor.loss_model.base_speed_rad_s` is a rounded copy of peak_power_w / peak_torque_nm (25920 W /
+    137.5 N m = 188.51 rad/s): `twin check` accepts the shipped 188.5 and names a base speed off the corner."""
+    from twin.checks import BASE_SPEED_REL_TOL, conflicts
+
+    p = load_vehicle()
+    corner = p.motor.peak_power_w / p.motor.peak_torque_nm
+    assert corner == pytest.approx(25920.0 / 137.5, rel=1e-12)
+    assert abs(p.motor.loss_model.base_speed_rad_s - corner) <= BASE_SPEED_REL_TOL * corner
+    assert not [c for c in conflicts(p) if "base speed" in c]
+    off = apply_overrides(p, [f"motor.loss_model.base_speed_rad_s={corner * (1 + 2 * BASE_SPEED_REL_TOL)!r}"])
+    (line,) = [c for c in conflicts(off) if "base speed" in c]
+    assert f"{corner:.2f} rad/s" in line

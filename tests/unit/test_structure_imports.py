@@ -277,3 +277,159 @@ def test_regen_fade_is_one_equation_for_floats_and_arrays() -> None:
     assert [regen_fade(float(x), b) for x in v] == arr.tolist()
     mid = 0.5 * (b.regen_fade_start_kph + b.regen_fade_end_kph) * KPH_TO_MPS
     assert regen_fade(mid, b) == pytest.approx(0.5, abs=1e-12)
+
+
+# ----------------------------------------------------------------------------------------------- the layers
+# docs/ARCHITECTURE.md draws these layers; each may import the layers listed for it (and itself), nothing
+# above. The package `twin` itself is base: it imports nothing when loaded (its names are lazy), so any module
+# may read `twin.__version__`. The models may import one module of the lab, `twin.lab.metrics` (the drive-quality indices of the
+# trace they log), which imports the base layer only.
+
+LAYERS: dict[str, tuple[str, ...]] = {  # layer -> the modules (or packages, with every submodule) in it
+    "base": ("twin", "twin.errors", "twin.units", "twin.limits", "twin.names", "twin.resources", "twin.progress"),
+    "data": ("twin.config", "twin.cycles", "twin.gears"),
+    "physics": ("twin.physics", "controllers"),
+    "shared": ("twin.components", "twin.powertrain", "twin.results", "twin.io", "twin.executor"),
+    "models": ("twin.backward", "twin.forward"),
+    "runs": ("twin.runs",),
+    "lab": ("twin.lab", "twin.checks"),
+    "plots": ("twin.plots",),
+    "studies": ("twin.studies",),
+    "output": ("twin.render", "twin.report"),
+    "front": ("twin.__main__", "twin.api", "twin.cli"),
+}
+MAY_IMPORT: dict[str, set[str]] = {
+    "base": {"base"},
+    "data": {"base", "data"},
+    "physics": {"base", "data", "physics"},
+    "shared": {"base", "data", "physics", "shared"},
+    "models": {"base", "data", "physics", "shared", "models"},
+    "runs": {"base", "data", "shared", "models", "runs"},
+    "lab": {"base", "data", "physics", "shared", "models", "runs", "lab"},
+    "plots": {"base", "plots"},
+    "studies": {"base", "data", "physics", "shared", "models", "runs", "lab", "plots", "studies"},
+    "output": {"base", "data", "physics", "shared", "models", "lab", "plots", "output"},
+    "front": set(LAYERS),
+}
+LEAF_OF_THE_LAB = "twin.lab.metrics"  # the models and the video overlay may import it; it imports base only
+
+
+def layer_of(module: str) -> str:
+    """The layer of a module: the layer naming the longest prefix of its dotted name (the root package
+    `twin` names itself only, so that a new top-level module must be placed in a layer)."""
+    best, length = None, -1
+    for layer, prefixes in LAYERS.items():
+        for p in prefixes:
+            below = module.startswith(p + ".") and p not in PACKAGES[:1]
+            if (module == p or below) and len(p) > length:
+                best, length = layer, len(p)
+    if best is None:
+        raise AssertionError(f"{module} is in no layer of LAYERS (add it, and to docs/ARCHITECTURE.md)")
+    return best
+
+
+def layer_violations(graph: dict[str, set[str]]) -> list[str]:
+    bad = []
+    for m, deps in sorted(graph.items()):
+        lm = layer_of(m)
+        for d in sorted(deps):
+            ld = layer_of(d)
+            if ld in MAY_IMPORT[lm]:
+                continue
+            if d == LEAF_OF_THE_LAB and lm in ("models", "output"):
+                continue
+            bad.append(f"{m} ({lm}) imports {d} ({ld})")
+    return bad
+
+
+def test_layer_rules_catch_an_upward_import() -> None:
+    graph = {"twin.io": {"twin.plots"}, "twin.physics.motor": {"twin.config"}, "twin.forward.model": {
+        "twin.lab.metrics", "twin.lab.validation"}, "twin.lab.metrics": {"twin.units"}}
+    assert layer_violations(graph) == ["twin.forward.model (models) imports twin.lab.validation (lab)",
+                                       "twin.io (shared) imports twin.plots (plots)"]
+
+
+def test_every_module_is_in_a_layer() -> None:
+    for m in MODULES:
+        layer_of(m)
+
+
+def test_each_layer_imports_only_what_it_may() -> None:
+    bad = layer_violations(import_graph())
+    assert not bad, "imports against docs/ARCHITECTURE.md: " + "; ".join(bad)
+
+
+def test_the_lab_leaf_imports_the_base_only() -> None:
+    deps = import_graph()[LEAF_OF_THE_LAB]
+    assert deps and all(layer_of(d) == "base" for d in deps), deps
+
+
+def test_the_architecture_doc_names_every_layer() -> None:
+    text = (ROOT / "docs" / "ARCHITECTURE.md").read_text(encoding="utf-8")
+    for layer, prefixes in LAYERS.items():
+        assert f"**{layer}**" in text, f"docs/ARCHITECTURE.md does not describe the layer {layer}"
+        for p in prefixes:
+            assert f"`{p}`" in text, f"docs/ARCHITECTURE.md does not name {p} (layer {layer})"
+
+
+def test_importing_twin_loads_nothing_heavy() -> None:
+    """`import twin` resolves its names lazily: no numpy, no submodule of twin, until one is used."""
+    import subprocess
+    import sys
+
+    code = ("import sys, twin; print(sorted(m for m in sys.modules if m.startswith(('numpy', 'mujoco', 'twin.'))));"
+            "twin.load_vehicle; print('twin.config' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT,
+                         timeout=120).stdout.split("\n")
+    assert out[0] == "[]" and out[1] == "True", out
+
+
+# ----------------------------------------------------------------------------------------------- error texts
+
+_FLAG = __import__("re").compile(r"(?<![\w-])--[a-z]")
+
+
+def _strings(node: ast.AST) -> Iterator[str]:
+    for n in ast.walk(node):
+        if isinstance(n, ast.Constant) and isinstance(n.value, str):
+            yield n.value
+
+
+def flag_texts_in_raises(source: str) -> list[int]:
+    """Line numbers of `raise` statements whose message text holds a command-line flag (`--name`)."""
+    return sorted({node.lineno for node in ast.walk(ast.parse(source))
+                   if isinstance(node, ast.Raise) and node.exc is not None
+                   and any(_FLAG.search(s) for s in _strings(node.exc))})
+
+
+def named_parameters(source: str) -> set[str]:
+    """The literal names passed to `param(...)` (twin.errors) in a source."""
+    return {n.args[0].value for n in ast.walk(ast.parse(source))
+            if isinstance(n, ast.Call) and isinstance(n.func, ast.Name) and n.func.id == "param" and n.args
+            and isinstance(n.args[0], ast.Constant) and isinstance(n.args[0].value, str)}
+
+
+def test_flag_text_finder() -> None:
+    src = ('raise E(f"--fps must be > 0, got {x}")\nraise E("a - b -- c")\nraise E(f"{param(\'fps\')} bad")\n'
+           'x = "--fps"\nraise E("the run " f"needs --model forward")\n')
+    assert flag_texts_in_raises(src) == [1, 5]
+    assert named_parameters(src) == {"fps"}
+
+
+_LIBRARY_FILES = sorted(p for m, p in MODULES.items() if not (m == "twin.cli" or m.startswith("twin.cli.")))
+
+
+@pytest.mark.parametrize("path", [p.relative_to(ROOT).as_posix() for p in _LIBRARY_FILES])
+def test_no_cli_flag_in_a_library_raise(path: str) -> None:
+    """The library names parameters (`twin.errors.param`); the CLI writes them as flags (`twin.cli.flags`)."""
+    lines = flag_texts_in_raises((ROOT / path).read_text(encoding="utf-8"))
+    assert not lines, f"{path}: a raise names a command-line flag on line(s) {lines}; use twin.errors.param"
+
+
+def test_every_named_parameter_has_a_flag() -> None:
+    from twin.cli.flags import FLAGS
+
+    named = set().union(*(named_parameters(p.read_text(encoding="utf-8")) for p in _LIBRARY_FILES))
+    assert {"fps", "overrides", "final_ratios"} <= named  # the finder sees the library's parameters
+    missing = sorted(named - set(FLAGS))
+    assert not missing, f"parameters named in library errors without a flag in twin.cli.flags.FLAGS: {missing}"

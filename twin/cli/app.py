@@ -30,6 +30,7 @@ from twin.cli import calibrate, coastdown, dyno_setting, validate
 from twin.cli.common import (  # the exit statuses live with the helpers every command imports
     EXIT_ENDED_EARLY, EXIT_INPUT, EXIT_OK, EXIT_PIPE, EXIT_SIGINT, EXIT_SIGTERM, EXIT_SIMULATION, EXIT_SYSTEM,
     TwinParser)
+from twin.cli.flags import translate, with_flags
 from twin.errors import SimulationError, TwinInputError
 
 __all__ = ["EXIT_ENDED_EARLY", "EXIT_INPUT", "EXIT_OK", "EXIT_PIPE", "EXIT_SIGINT", "EXIT_SIGTERM",
@@ -57,6 +58,10 @@ def build_parser() -> argparse.ArgumentParser:
     coastdown.register(sub)
     calibrate.register(sub)
     dyno_setting.register(sub)
+    for command_parser in sub.choices.values():  # every command's errors name its flags (twin.cli.flags)
+        func = command_parser.get_default("func")
+        if func is not None:
+            command_parser.set_defaults(func=with_flags(func))
     return parser
 
 
@@ -88,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
         sys.stdout.flush()  # a closed pipe shows here, inside the handlers below, not at interpreter exit
         return code
     except TwinInputError as exc:
-        print(f"twin: error: {exc}", file=sys.stderr)
+        print(f"twin: error: {translate(exc)}", file=sys.stderr)
         return EXIT_INPUT
     except SimulationError as exc:
         print(f"twin: simulation failed: {exc}", file=sys.stderr)

@@ -11,7 +11,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from twin.errors import TwinInputError
+from twin.errors import TwinInputError, first_line  # noqa: F401 - first_line: the CLI modules import it from here
 
 # exit statuses of `twin` (documented in twin.cli.app and README, "Exit status")
 EXIT_OK, EXIT_SYSTEM, EXIT_INPUT, EXIT_SIMULATION, EXIT_ENDED_EARLY = 0, 1, 2, 3, 4
@@ -153,8 +153,3 @@ def write_file_output(args: argparse.Namespace, target: Any, text: str, what: st
     if not args.json:
         print(f"{what} written to {target.path}")
 
-
-def first_line(exc: BaseException) -> str:
-    """The first line of an exception's message (or its type name), for one-line errors."""
-    text = str(exc).strip()
-    return text.splitlines()[0].strip() if text else type(exc).__name__

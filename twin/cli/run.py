@@ -49,9 +49,9 @@ def cmd_run(args: argparse.Namespace) -> int:
             for w in s.get("warnings", []):
                 print(f"warning ({s['model']}): {w}", file=sys.stderr)
     if out is not None:
-        from twin.plots import RUN_FIGURES
+        from twin.plots import run_figures
 
-        write_run_dir(out.tmp, results, params, figures=RUN_FIGURES)
+        write_run_dir(out.tmp, results, params, figures=run_figures())
         out.commit()
         if not args.json:
             print(f"results written to {out.path}/")

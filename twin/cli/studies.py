@@ -18,7 +18,7 @@ from twin.errors import TwinInputError
 from twin.limits import MAX_PROFILES, MAX_REPETITIONS, MAX_SPEED_KMH, MAX_SPEEDS
 
 DEFAULT_SWEEP_FR = "3.0:5.0:0.05"
-DEFAULT_PAIR_FR = "4.3,3.54"
+STUDY_AXLES_TEXT = "the study's two axles, final_ratios in study_figures.yaml"
 DEFAULT_SPEEDS = "20,40,60,80,90,100,110"
 
 
@@ -105,10 +105,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 def cmd_grades(args: argparse.Namespace) -> int:
     """The random road-grade study (Sec. 7.1-7.2, Fig. 11-12)."""
     from twin.studies import grades as study
-    from twin.studies import parse_ratios
 
     params = load_params_for(args)
-    frs = parse_ratios(args.fr_spec if args.fr_spec is not None else DEFAULT_PAIR_FR)
+    frs = _final_ratios(args, params)
     cycles = _cycles(args.cycle, params, args)
     if len(cycles) != 1:
         raise TwinInputError("--cycle: the grade study takes one cycle")
@@ -123,8 +122,8 @@ def cmd_grades(args: argparse.Namespace) -> int:
         result = study.run_grades(
             params, cycle, frs, n_profiles=args.profiles, seed=args.seed, generator=args.generator, model=args.model,
             gear_strategy=args.gears, scene=args.scene, executor=ex,
-            rms_grade=(args.rms_grade_pct if args.rms_grade_pct is not None else 2.0) / 100.0,
-            corr_length_m=args.corr_length_m if args.corr_length_m is not None else 300.0,
+            rms_grade=(args.rms_grade_pct / 100.0 if args.rms_grade_pct is not None else study.SMOOTH_RMS_GRADE),
+            corr_length_m=args.corr_length_m if args.corr_length_m is not None else study.SMOOTH_CORR_LENGTH_M,
             net_climb=args.net_climb_m, keep_profiles=out is not None)
     finally:
         ex.close()
@@ -134,11 +133,10 @@ def cmd_grades(args: argparse.Namespace) -> int:
 
 def cmd_steady(args: argparse.Namespace) -> int:
     """Energy in one minute and efficiency at constant speed in every gear (Fig. 13, 15)."""
-    from twin.studies import parse_ratios
     from twin.studies import steady as study
 
     params = load_params_for(args)
-    frs = parse_ratios(args.fr_spec if args.fr_spec is not None else DEFAULT_PAIR_FR)
+    frs = _final_ratios(args, params)
     speeds = parse_speeds_kmh(args.speeds)
     _model_and_scene(args)
     out = check_outputs(args.out, study.OUTPUT_FILES, args.force)
@@ -152,11 +150,10 @@ def cmd_steady(args: argparse.Namespace) -> int:
 
 def cmd_topspeed(args: argparse.Namespace) -> int:
     """Top speed per gear (Fig. 8) and gradability against speed (eq. 8)."""
-    from twin.studies import parse_ratios
     from twin.studies import topspeed as study
 
     params = load_params_for(args)
-    frs = parse_ratios(args.fr_spec if args.fr_spec is not None else DEFAULT_PAIR_FR)
+    frs = _final_ratios(args, params)
     out = check_outputs(args.out, study.OUTPUT_FILES, args.force)
     result = study.run_topspeed(params, frs, model=args.model, scene=args.scene)
     return emit(args, result, study.format_text(result), out, lambda d: study.write_outputs(d, result))
@@ -164,11 +161,12 @@ def cmd_topspeed(args: argparse.Namespace) -> int:
 
 def cmd_range(args: argparse.Namespace) -> int:
     """Range from full charge by repeating a cycle (SAE J1634 single-cycle spirit)."""
-    from twin.studies import parse_ratios
     from twin.studies import range_test as study
 
     params = load_params_for(args)
-    frs = parse_ratios(args.fr_spec if args.fr_spec is not None else "4.3")
+    frs = _final_ratios(args, params)
+    if args.fr_spec is None:
+        frs = frs[:1]  # the original axle
     cycles = _cycles(args.cycle, params, args)
     if len(cycles) != 1:
         raise TwinInputError("--cycle: the range test repeats one cycle")
@@ -186,7 +184,10 @@ def cmd_report(args: argparse.Namespace) -> int:
 
     params = load_params_for(args)
     if args.fr_spec is not None:
-        raise TwinInputError("twin report compares the study's ratios 4.3 and 3.54; --fr does not apply "
+        from twin.config import load_study_figures
+
+        old, new = load_study_figures(params).final_ratios
+        raise TwinInputError(f"twin report compares the study's ratios {old:g} and {new:g}; --fr does not apply "
                              "(use --set for other parameters)")
     target = claim_output(args.out, flag="--out", folder=False, force=args.force)
     path = target.path
@@ -203,6 +204,16 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 # ----------------------------------------------------------------------------------------------- parser
+
+
+def _final_ratios(args: argparse.Namespace, params: Any) -> list[float]:
+    """--fr, else the study's two axles (`final_ratios` of the parameter set's study figures)."""
+    from twin.config import load_study_figures
+    from twin.studies import parse_ratios
+
+    if args.fr_spec is not None:
+        return parse_ratios(args.fr_spec)
+    return [float(x) for x in load_study_figures(params).final_ratios]
 
 
 def _fr_option(p: argparse.ArgumentParser, default_text: str) -> None:
@@ -262,20 +273,22 @@ def register(subparsers: Any) -> None:
 
     p = add("grades", "random road grades: energy at two final ratios (Sec. 7.1-7.2, Fig. 12)",
             "twin grades --profiles 80 --fr 4.3,3.54 --cycle wltc3b --seed 1")
-    _fr_option(p, DEFAULT_PAIR_FR)
+    _fr_option(p, STUDY_AXLES_TEXT)
     p.add_argument("--cycle", default="wltc3b", help="the cycle (default wltc3b)")
     cli_cycles.add_cycle_options(p)
-    p.add_argument("--profiles", type=int_at_least(1, "--profiles", MAX_PROFILES), default=80,
-                   help=f"grade profiles (default 80, at most {MAX_PROFILES})")
-    p.add_argument("--seed", type=int_at_least(0, "--seed"), default=1, help="seed of the profile set (default 1)")
+    p.add_argument("--profiles", type=int_at_least(1, "--profiles", MAX_PROFILES), default=None,
+                   help=f"grade profiles (default: the study's, grade_profiles_per_ratio in study_figures.yaml; at "
+                        f"most {MAX_PROFILES})")
+    p.add_argument("--seed", type=int_at_least(0, "--seed"), default=grades.SEED,
+                   help=f"seed of the profile set (default {grades.SEED})")
     p.add_argument("--generator", choices=grades.GENERATORS, default="paper",
                    help="paper: uniform in [0, psi_max of eq. 8] every second; smooth: distance-based random road")
     p.add_argument("--net-climb-m", dest="net_climb_m", type=finite_number("--net-climb-m"), default=None, metavar="H",
                    help="smooth: net height gained over the cycle (default 0)")
     p.add_argument("--rms-grade-pct", dest="rms_grade_pct", type=finite_number("--rms-grade-pct", positive=True),
-                   default=None, metavar="PCT", help="smooth: RMS grade about the mean (default 2)")
+                   default=None, metavar="PCT", help=f"smooth: RMS grade about the mean (default {100 * grades.SMOOTH_RMS_GRADE:g})")
     p.add_argument("--corr-length-m", dest="corr_length_m", type=finite_number("--corr-length-m", positive=True),
-                   default=None, metavar="L", help="smooth: correlation length in distance (default 300)")
+                   default=None, metavar="L", help=f"smooth: correlation length in distance (default {grades.SMOOTH_CORR_LENGTH_M:g})")
     _model_opts(p)
     _executor_opts(p)
     _outputs(p, grades.OUTPUT_FILES)
@@ -283,7 +296,7 @@ def register(subparsers: Any) -> None:
 
     p = add("steady", "energy in one minute and efficiency at constant speed in every gear (Fig. 13, 15)",
             "twin steady --speeds 20,40,60,80,90,100,110 --fr 4.3,3.54")
-    _fr_option(p, DEFAULT_PAIR_FR)
+    _fr_option(p, STUDY_AXLES_TEXT)
     p.add_argument("--speeds", default=DEFAULT_SPEEDS, metavar="KMH",
                    help=f"comma list of speeds in km/h (default {DEFAULT_SPEEDS})")
     _model_opts(p, gears=False)
@@ -293,14 +306,14 @@ def register(subparsers: Any) -> None:
 
     p = add("topspeed", "top speed per gear, road load and dyno unloaded (Fig. 8), and gradability",
             "twin topspeed --fr 4.3,3.54")
-    _fr_option(p, DEFAULT_PAIR_FR)
+    _fr_option(p, STUDY_AXLES_TEXT)
     _model_opts(p, gears=False)
     _outputs(p, topspeed.OUTPUT_FILES)
     p.set_defaults(func=cmd_topspeed)
 
     p = add("range", "range from full charge repeating a cycle (SAE J1634 single-cycle spirit)",
             "twin range --cycle wltc3b --fr 4.3")
-    _fr_option(p, "4.3")
+    _fr_option(p, "the first of " + STUDY_AXLES_TEXT)
     p.add_argument("--cycle", default="wltc3b", help="the cycle to repeat (default wltc3b)")
     cli_cycles.add_cycle_options(p)
     p.add_argument("--max-repetitions", dest="max_repetitions",
@@ -311,12 +324,13 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=cmd_range)
 
     p = add("report", "one HTML page with the study's figures redone by the twin", "twin report --out report.html")
-    _fr_option(p, "4.3 and 3.54")
+    _fr_option(p, STUDY_AXLES_TEXT)
     p.add_argument("--out", default="report.html", metavar="FILE", help="the HTML file (default report.html)")
     p.add_argument("--force", action="store_true", help="overwrite an existing file")
     p.add_argument("--json", action="store_true", help="print the numbers as one JSON object")
-    p.add_argument("--profiles", type=int_at_least(1, "--profiles", MAX_PROFILES), default=80,
-                   help="grade profiles for Fig. 12 (default 80)")
-    p.add_argument("--seed", type=int_at_least(0, "--seed"), default=1, help="seed of the grade profiles")
+    p.add_argument("--profiles", type=int_at_least(1, "--profiles", MAX_PROFILES), default=None,
+                   help="grade profiles for Fig. 12 (default: the study's, grade_profiles_per_ratio in "
+                        "study_figures.yaml)")
+    p.add_argument("--seed", type=int_at_least(0, "--seed"), default=grades.SEED, help="seed of the grade profiles")
     p.add_argument("--gears", metavar="STRATEGY", default=None, help="gear strategy (default: the parameter file's)")
     p.set_defaults(func=cmd_report)

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from twin.cli.common import first_line, number
+from twin.cli.flags import with_flags
 from twin.errors import TwinInputError
 
 __all__ = ["add_video_args", "check_video_args", "render_record", "render_run_result", "video_settings"]
@@ -89,49 +90,30 @@ def _scene_info(scene_path: str | Path) -> tuple[list[str], int, int]:
     return names, int(glob.offwidth), int(glob.offheight)
 
 
+@with_flags
 def video_settings(args: argparse.Namespace, scene_path: str | Path, run_start_s: float | None = None,
               run_end_s: float | None = None):  # noqa: ANN202 - twin.render.VideoSettings
     """Validated `VideoSettings` from the parsed options (TwinInputError on any bad value)."""
     from twin import render
 
-    fps = render.DEFAULT_FPS if getattr(args, "fps", None) is None else float(args.fps)
-    if not (math.isfinite(fps) and fps > 0):
-        raise TwinInputError(f"--fps must be a positive number, got {fps:g}")
-    speedup = getattr(args, "speedup", None)
-    if speedup is not None and not (math.isfinite(speedup) and speedup > 0):
-        raise TwinInputError(f"--speedup must be a positive number (or auto), got {speedup:g}")
-    start, end = getattr(args, "start", None), getattr(args, "end", None)
-    for flag, value in (("--start", start), ("--end", end)):
-        if value is not None and not math.isfinite(value):
-            raise TwinInputError(f"{flag} must be a finite number of seconds, got {value:g}")
-    if start is not None and end is not None and start >= end:
-        raise TwinInputError(f"--start {start:g} s must be before --end {end:g} s")
-    if run_end_s is not None:
-        lo = run_start_s if run_start_s is not None else 0.0
-        if start is not None and not lo - 1e-9 <= start < run_end_s:
-            raise TwinInputError(f"--start {start:g} s is outside the cycle ({lo:g} .. {run_end_s:g} s)")
-        if end is not None and end > run_end_s + 1e-6:
-            raise TwinInputError(f"--end {end:g} s is past the end of the cycle ({run_end_s:g} s)")
-        if end is not None and end <= lo:
-            raise TwinInputError(f"--end {end:g} s is before the start of the cycle ({lo:g} s)")
     video = Path(args.video)  # claimed by the command (twin.io.claim_output) before this check
-    if video.suffix.lower() != ".mp4":
-        raise TwinInputError(f"--video '{video}' must end in .mp4 (the video is H.264 in an MP4 file)")
+    render.check_video_path(video)
     cameras, buf_w, buf_h = _scene_info(scene_path)
-    camera = getattr(args, "camera", None) or render.DEFAULT_CAMERA
-    if camera not in cameras:
-        raise TwinInputError(f"unknown camera '{camera}'; valid cameras: {', '.join(cameras)}")
     width, height = getattr(args, "size", None) or render.DEFAULT_SIZE
-    render.check_frame_size(width, height, buf_w, buf_h)
-    settings = render.VideoSettings(camera=camera, width=width, height=height, fps=fps, speedup=speedup,
-                                    start_s=start, end_s=end, quality=getattr(args, "quality", None) or "draft",
+    settings = render.VideoSettings(camera=getattr(args, "camera", None) or render.DEFAULT_CAMERA,
+                                    width=width, height=height,
+                                    fps=render.DEFAULT_FPS if getattr(args, "fps", None) is None else float(args.fps),
+                                    speedup=getattr(args, "speedup", None), start_s=getattr(args, "start", None),
+                                    end_s=getattr(args, "end", None), quality=getattr(args, "quality", None) or "draft",
                                     overlay=getattr(args, "overlay", True),
                                     spin=getattr(args, "spin", None) or "realtime")
+    render.check_settings(settings, cameras, (buf_w, buf_h))  # the one check of each option (twin.render)
     if run_end_s is not None:  # the clip and its frame count (limit) are checked before any simulation
         render.resolve_clip(settings, run_start_s if run_start_s is not None else 0.0, run_end_s)
     return settings
 
 
+@with_flags
 def check_video_args(args: argparse.Namespace, scene_path: str | Path):  # noqa: ANN201 - VideoSettings | None
     """Validate the video options of `twin run` before anything is simulated.
 

@@ -49,7 +49,7 @@ import numpy as np
 
 from twin import names
 from twin.config import VehicleParams
-from twin.errors import SimulationError, TwinInputError
+from twin.errors import SimulationError, TwinInputError, first_line as _first_line
 from twin.physics.vehicle import rotating_inertias
 
 SPIN_BODY_MASS_KG = 1e-3
@@ -161,11 +161,6 @@ class SimState:
 
 # ------------------------------------------------------------------------------------------------
 # building the model
-
-
-def _first_line(exc: BaseException) -> str:
-    text = str(exc).strip()
-    return text.splitlines()[0] if text else type(exc).__name__
 
 
 def _find(spec: mujoco.MjSpec, kind: str, name: str):

@@ -26,7 +26,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from twin.config import VehicleParams, apply_overrides, to_dict
-from twin.errors import TwinInputError
+from twin.errors import TwinInputError, param
 from twin.lab.measured import MeasuredRun
 
 RESIDUAL_SCALES = {"battery_power_w": 100.0, "battery_current_a": 1.0, "wheel_force_n": 20.0}
@@ -48,22 +48,22 @@ def get_dotted(params: VehicleParams, key: str) -> float:
     node: Any = to_dict(params)
     for part in key.split("."):
         if not isinstance(node, dict) or part not in node:
-            raise TwinInputError(f"--fit: unknown parameter key {key!r}")
+            raise TwinInputError(f"{param('keys')}: unknown parameter key {key!r}")
         node = node[part]
     if node is None and key.startswith("road_load."):  # derived from the vehicle data: start from that value
         from twin.physics.road_load import road_load_coefficients
 
         node = getattr(road_load_coefficients(params), key.split(".", 1)[1])
     if isinstance(node, dict):
-        raise TwinInputError(f"--fit: {key!r} is a section of the parameter file, not a number; name one of its "
+        raise TwinInputError(f"{param('keys')}: {key!r} is a section of the parameter file, not a number; name one of its "
                              f"keys ({', '.join(f'{key}.{k}' for k in node)})")
     if isinstance(node, list):
-        raise TwinInputError(f"--fit: parameter {key!r} is a list ({len(node)} values), not one number")
+        raise TwinInputError(f"{param('keys')}: parameter {key!r} is a list ({len(node)} values), not one number")
     if isinstance(node, int) and not isinstance(node, bool):
-        raise TwinInputError(f"--fit: parameter {key!r} is a whole number (a count or a version), which least squares "
+        raise TwinInputError(f"{param('keys')}: parameter {key!r} is a whole number (a count or a version), which least squares "
                              f"cannot fit")
     if not isinstance(node, float) or not math.isfinite(node):
-        raise TwinInputError(f"--fit: parameter {key!r} is not a number (it is {node!r})")
+        raise TwinInputError(f"{param('keys')}: parameter {key!r} is not a number (it is {node!r})")
     return float(node)
 
 
@@ -85,17 +85,17 @@ def parse_bounds(texts: list[str], keys: list[str]) -> dict[str, tuple[float, fl
         key, sep, rng = text.partition("=")
         lo_s, sep2, hi_s = rng.partition(":")
         if not sep or not sep2:
-            raise TwinInputError(f"--bounds expects KEY=LO:HI, got {text!r}")
+            raise TwinInputError(f"{param('bounds')} expects KEY=LO:HI, got {text!r}")
         if key not in keys:
-            raise TwinInputError(f"--bounds: {key!r} is not one of the fitted keys ({', '.join(keys)})")
+            raise TwinInputError(f"{param('bounds')}: {key!r} is not one of the fitted keys ({', '.join(keys)})")
         if key in out:
-            raise TwinInputError(f"--bounds: {key!r} is given twice")
+            raise TwinInputError(f"{param('bounds')}: {key!r} is given twice")
         try:
             lo, hi = float(lo_s), float(hi_s)
         except ValueError:
-            raise TwinInputError(f"--bounds {text!r}: LO and HI must be numbers") from None
+            raise TwinInputError(f"{param('bounds')} {text!r}: LO and HI must be numbers") from None
         if not (math.isfinite(lo) and math.isfinite(hi)) or lo >= hi:
-            raise TwinInputError(f"--bounds {text!r}: needs LO < HI")
+            raise TwinInputError(f"{param('bounds')} {text!r}: needs LO < HI")
         out[key] = (lo, hi)
     return out
 
@@ -105,15 +105,15 @@ def _check_bounds(base: VehicleParams, keys: list[str], lo: np.ndarray, hi: np.n
     """Both ends of every bound, and the four corners of every pair of bounds, give a valid parameter set
     with `base` (enough for the file's range and ordering rules, which are each on one or two keys)."""
     def where(k: str) -> str:
-        return f"--bounds for {k}" if k in given else f"the default bounds of {k} (start +/- 50 %)"
+        return f"{param('bounds')} for {k}" if k in given else f"the default bounds of {k} (start +/- 50 %)"
 
     for j, k in enumerate(keys):
         for edge in (lo[j], hi[j]):
             try:
                 apply_overrides(base, [f"{k}={float(edge)!r}"])
             except TwinInputError as exc:
-                hint = "" if k in given else f"; give --bounds {k}=LO:HI"
-                raise TwinInputError(f"{where(k)}: {edge:g} is not a valid value{run} ({exc}){hint}") from None
+                hint = "" if k in given else f"; give {param('bounds')} {k}=LO:HI"
+                raise TwinInputError(f"{where(k)}: {edge:g} is not a valid value{run} ({exc.template}){hint}") from None
     for a in range(len(keys)):
         for b in range(a + 1, len(keys)):
             for xa in (lo[a], hi[a]):
@@ -225,9 +225,9 @@ def calibrate(runs: list[MeasuredRun], bases: list[VehicleParams], keys: list[st
     from scipy.optimize import least_squares
 
     if not keys:
-        raise TwinInputError("--fit: name at least one parameter key")
+        raise TwinInputError(f"{param('keys')}: name at least one parameter key")
     if len(set(keys)) != len(keys):
-        raise TwinInputError("--fit: a key is named twice")
+        raise TwinInputError(f"{param('keys')}: a key is named twice")
     if not runs and not extra:
         raise TwinInputError("calibrate: nothing to fit to (no measured run, no targets)")
     ref = bases[0] if bases else extra[0].base
@@ -251,7 +251,7 @@ def calibrate(runs: list[MeasuredRun], bases: list[VehicleParams], keys: list[st
                             x_scale=np.abs(x_start) + 1e-3, diff_step=1e-4, xtol=1e-10, ftol=1e-10, gtol=1e-10,
                             max_nfev=200)
     except TwinInputError as exc:  # a combination of values within the bounds that is no valid van
-        raise TwinInputError(f"--fit: the fit reached a parameter set that is not valid ({exc}); narrow --bounds"
+        raise TwinInputError(f"{param('keys')}: the fit reached a parameter set that is not valid ({exc.template}); narrow {param('bounds')}"
                              ) from None
     m, n = sol.fun.size, len(keys)
     jac = sol.jac

@@ -36,7 +36,7 @@ import numpy as np
 
 from twin.lab.coastdown import TOLERANCE_N, fit_coastdown
 from twin.config import VehicleParams
-from twin.errors import TwinInputError
+from twin.errors import TwinInputError, param
 from twin.physics.road_load import RoadLoadCoefficients, road_load_coefficients, road_load_force_n
 from twin.units import KPH_TO_MPS
 
@@ -241,7 +241,7 @@ def dyno_setting(params: VehicleParams, target: RoadLoadCoefficients, scene: str
     from twin.physics.vehicle import neutral_equivalent_mass_kg
 
     if (measured_fit is None) != (measured_set is None):
-        raise TwinInputError("a measured coast-down needs the setting the dyno had during it (--measured-set)")
+        raise TwinInputError(f"a measured coast-down needs the setting the dyno had during it ({param('measured_set')})")
     check_inputs(params, target, scene, measured_set, v0_kph, v1_kph)
     t = _vec(target)
     start = _start(target, measured_set)

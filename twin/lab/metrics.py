@@ -300,6 +300,18 @@ def gtr15_drive_quality(metrics_dict: dict[str, float], rmsse_limit_kmh: float =
 # --------------------------------------------------------------------------------------------------
 # speed-trace tolerance band
 # --------------------------------------------------------------------------------------------------
+TOLERANCE_BAND_KMH = 2.0
+"""GTR 15 Annex 6 §1.2.6.6: the driven speed stays within ±2 km/h of the reference ..."""
+TOLERANCE_WINDOW_S = 1.0
+"""... of the reference's highest (lowest) point within ±1 s."""
+TOLERANCE_MAX_EVENT_S = 1.0
+"""GTR 15: an excursion outside the band may last up to 1 s ..."""
+TOLERANCE_MAX_EVENTS = 10
+"""... and there may be at most 10 of them per test."""
+TOLERANCE_GRID_HZ = 10.0
+"""Rate of the grid on which the band is checked (a numerical choice, finer than the 1 Hz trace)."""
+
+
 def _sliding_extrema(x: np.ndarray, half_width: int) -> tuple[np.ndarray, np.ndarray]:
     """Max and min of x over [i − w, i + w] for every i, the window cut at the ends of the array.
 
@@ -316,8 +328,8 @@ def _sliding_extrema(x: np.ndarray, half_width: int) -> tuple[np.ndarray, np.nda
     return hi, lo
 
 
-def tolerance_band_kmh(time_s: np.ndarray, speed_ref_kmh: np.ndarray, band_kmh: float = 2.0,
-                       window_s: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+def tolerance_band_kmh(time_s: np.ndarray, speed_ref_kmh: np.ndarray, band_kmh: float = TOLERANCE_BAND_KMH,
+                       window_s: float = TOLERANCE_WINDOW_S) -> tuple[np.ndarray, np.ndarray]:
     """GTR 15 band on a (near-uniform) time base: the reference's min (max) within +-window_s, minus (plus)
     band_kmh; the window is counted in samples of the mean step and cut at the ends of the trace.
 
@@ -358,11 +370,11 @@ def trace_tolerance(
     time_s: object,
     speed_ref_mps: object,
     speed_mps: object,
-    band_kmh: float = 2.0,
-    window_s: float = 1.0,
-    grid_hz: float = 10.0,
-    max_event_s: float = 1.0,
-    max_events: int = 10,
+    band_kmh: float = TOLERANCE_BAND_KMH,
+    window_s: float = TOLERANCE_WINDOW_S,
+    grid_hz: float = TOLERANCE_GRID_HZ,
+    max_event_s: float = TOLERANCE_MAX_EVENT_S,
+    max_events: int = TOLERANCE_MAX_EVENTS,
 ) -> dict[str, object]:
     """Check a driven trace against the GTR 15 speed tolerance band and count the excursions.
 

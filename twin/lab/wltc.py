@@ -32,7 +32,7 @@ import numpy as np
 
 from twin.config import VehicleParams
 from twin.cycles import Cycle, load_cycle
-from twin.errors import TwinInputError
+from twin.errors import TwinInputError, param
 from twin.units import KPH_TO_MPS, MPS_TO_KPH, W_TO_KW
 
 __all__ = [
@@ -366,11 +366,11 @@ def _auto_or_number(value: str | float | None, flag: str, expects: str) -> str |
 
 
 def _parse_downscale(value: str | float | None) -> str | float | None:
-    return _auto_or_number(value, "--downscale", "a factor in [0, 1)")
+    return _auto_or_number(value, param("downscale"), "a factor in [0, 1)")
 
 
 def _parse_cap(value: str | float | None) -> str | float | None:
-    return _auto_or_number(value, "--cap", "a speed in km/h")
+    return _auto_or_number(value, param("cap"), "a speed in km/h")
 
 
 def adapt_cycle(cycle: Cycle | str, params: VehicleParams | None = None, downscale: str | float | None = None,
@@ -388,7 +388,7 @@ def adapt_cycle(cycle: Cycle | str, params: VehicleParams | None = None, downsca
     Returns:
         The AdaptedTrace; its Cycle's `name` and `source` say class, f_dsc, v_cap, distance, duration.
     """
-    base, cyc = _wltc_base(cycle, "--downscale/--cap" if (downscale, cap) != (None, None) else "adaptation")
+    base, cyc = _wltc_base(cycle, f"{param('downscale')}/{param('cap')}" if (downscale, cap) != (None, None) else "adaptation")
     cls = WLTC_CYCLES[base]
     dsc, cp = _parse_downscale(downscale), _parse_cap(cap)
     if (dsc == "auto" or cp == "auto") and params is None:
@@ -401,7 +401,7 @@ def adapt_cycle(cycle: Cycle | str, params: VehicleParams | None = None, downsca
         f_dsc = downscale_factor(params, cls).f_dsc
     elif dsc is not None:
         if not (0.0 <= dsc < 1.0) or math.isnan(dsc):
-            raise TwinInputError(f"--downscale factor must lie in [0, 1), got {dsc:g}")
+            raise TwinInputError(f"{param('downscale')} factor must lie in [0, 1), got {dsc:g}")
         f_dsc = float(dsc)
     if f_dsc > 0.0:
         v = downscale_speed_kph(v, DOWNSCALE[cls], f_dsc)
@@ -412,7 +412,7 @@ def adapt_cycle(cycle: Cycle | str, params: VehicleParams | None = None, downsca
         v_cap = vmax if vmax < top_kph else None
     elif cp is not None:
         if math.isnan(cp) or cp <= 0.0 or cp > top_kph:
-            raise TwinInputError(f"--cap must be > 0 km/h and not above the top speed of the "
+            raise TwinInputError(f"{param('cap')} must be > 0 km/h and not above the top speed of the "
                                  f"{'downscaled ' if f_dsc > 0 else ''}{base} trace ({top_kph:.1f} km/h), got {cp:g}")
         v_cap = float(cp)
     labels = cyc.phase
@@ -456,9 +456,9 @@ def resolve_cycle(text: str, params: VehicleParams | None = None, downscale: str
     anything else = `twin.cycles.load_cycle` (adaptations on it are an error)."""
     if text.strip().lower() == "wltc":
         if params is None:
-            raise TwinInputError("--cycle wltc needs the vehicle parameters")
+            raise TwinInputError(f"{param('cycle')} wltc needs the vehicle parameters")
         if downscale is not None or cap is not None:
-            raise TwinInputError("--cycle wltc is already adapted as GTR 15 prescribes; give --downscale/--cap "
+            raise TwinInputError(f"{param('cycle')} wltc is already adapted as GTR 15 prescribes; give {param('downscale')}/{param('cap')} "
                                  "with an explicit WLTC (wltc1, wltc2, wltc3a, wltc3b)")
         return assigned_cycle(params).cycle
     if downscale is None and cap is None:

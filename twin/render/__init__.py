@@ -45,7 +45,7 @@ from twin.render.frames import (DEFAULT_CAMERA, DEFAULT_FPS, DEFAULT_SIZE, FREE_
 from twin.render.record import RunRecord
 from twin.render.scene import SceneRenderer, camera_names, check_frame_size, check_size, display_qpos
 from twin.render.video import (VideoReport, VideoSettings, _overlay_for, _pipeline,  # noqa: F401 - tests
-                               render_still, render_video, resolve_clip)
+                               check_settings, check_video_path, render_still, render_video, resolve_clip)
 
 __all__ = [
     "DEFAULT_CAMERA",
@@ -65,7 +65,9 @@ __all__ = [
     "auto_speedup",
     "camera_names",
     "check_frame_size",
+    "check_settings",
     "check_size",
+    "check_video_path",
     "display_qpos",
     "frame_count",
     "frame_times_s",

@@ -105,7 +105,7 @@ GL_CHOICE: GLChoice = _choose_gl()
 """The OpenGL decision of this process (made when this module was first imported)."""
 
 import mujoco  # noqa: E402 - after the GL choice
-from twin.errors import TwinInputError  # noqa: E402 - after the GL choice
+from twin.errors import TwinInputError, first_line as _first_line  # noqa: E402 - after the GL choice
 from twin.render.frames import _INSTALL_HINT  # noqa: E402 - after the GL choice
 
 
@@ -151,11 +151,6 @@ def _gl_context_class():
             del glc.GLContext
         else:
             glc.GLContext = old
-
-
-def _first_line(exc: BaseException) -> str:
-    text = str(exc).strip()
-    return text.splitlines()[0].strip() if text else type(exc).__name__
 
 
 def _no_gl_message(detail: str) -> str:

@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from twin.lab.metrics import TOLERANCE_BAND_KMH, TOLERANCE_WINDOW_S
 from twin.lab.metrics import tolerance_band_kmh as metrics_band
 from twin.units import MPS_TO_KPH
 
@@ -61,8 +62,8 @@ TIME_LABEL_EVERY_S = 30.0
 TRAIL_FRAMES = 14
 """Number of earlier operating points drawn as a fading trail on the efficiency map."""
 
-BAND_KMH = 2.0
-BAND_WINDOW_S = 1.0
+BAND_KMH = TOLERANCE_BAND_KMH  # the GTR 15 band (one home: twin.lab.metrics)
+BAND_WINDOW_S = TOLERANCE_WINDOW_S
 _OUTSIDE_TOL_KMH = 0.01  # solver noise at standstill is not an excursion
 DV_RANGE_KMH = 5.0
 """Half-range of the speed-error gauge next to the speed plot."""

@@ -4,8 +4,7 @@ import os
 from dataclasses import dataclass, field
 import numpy as np
 
-from twin.errors import TwinInputError
-from twin.render.gl import _first_line
+from twin.errors import TwinInputError, first_line as _first_line
 
 
 # ------------------------------------------------------------------------------------------------

@@ -2,7 +2,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from twin.errors import TwinInputError
+from twin.errors import TwinInputError, param
 from twin.render.frames import FREE_CAMERAS, ORBIT_PERIOD_S, QUALITY_PRESETS, QualityPreset
 from twin.render.gl import _open_renderer
 
@@ -19,7 +19,7 @@ def camera_names(model: mujoco.MjModel) -> list[str]:
 
 def _check_camera(name: str, valid: list[str]) -> None:
     if name not in valid:
-        raise TwinInputError(f"unknown camera '{name}'; valid cameras: {', '.join(valid)}")
+        raise TwinInputError(f"{param('camera')}: unknown camera '{name}'; valid cameras: {', '.join(valid)}")
 
 
 class _CameraRig:
@@ -114,11 +114,20 @@ def check_size(model: mujoco.MjModel, width: int, height: int) -> None:
 def check_frame_size(width: int, height: int, buffer_w: int, buffer_h: int) -> None:
     """Raise a TwinInputError unless width x height fits a buffer_w x buffer_h off-screen buffer and is even."""
     if width > buffer_w or height > buffer_h:
-        raise TwinInputError(f"--size {width}x{height} is larger than the scene's off-screen buffer "
+        raise TwinInputError(f"{param('size')} {width}x{height} is larger than the scene's off-screen buffer "
                              f"{buffer_w}x{buffer_h} (<visual><global offwidth=... offheight=.../>)")
     if width < 16 or height < 16 or width % 2 or height % 2:
-        raise TwinInputError(f"--size {width}x{height}: width and height must be even and at least 16 "
+        raise TwinInputError(f"{param('size')} {width}x{height}: width and height must be even and at least 16 "
                              "(H.264 with yuv420p)")
+
+
+SPIN_MODES = ("realtime", "cycle")
+
+
+def check_spin(spin: str) -> None:
+    """Raise a TwinInputError unless `spin` is one of `SPIN_MODES`."""
+    if spin not in SPIN_MODES:
+        raise TwinInputError(f"{param('spin')} must be 'realtime' or 'cycle', got {spin!r}")
 
 
 def _spin_joints(model: mujoco.MjModel) -> np.ndarray:
@@ -144,8 +153,7 @@ def display_qpos(model: mujoco.MjModel, qpos: np.ndarray, speedup: float, spin: 
     Raises:
         TwinInputError: an unknown spin mode.
     """
-    if spin not in ("realtime", "cycle"):
-        raise TwinInputError(f"--spin must be 'realtime' or 'cycle', got {spin!r}")
+    check_spin(spin)
     if spin == "cycle" or speedup <= 1.0:
         return qpos
     out = np.array(qpos, dtype=float, copy=True)

@@ -6,13 +6,13 @@ import sys
 from dataclasses import dataclass
 import numpy as np
 
-from twin.errors import TwinInputError
+from twin.errors import TwinInputError, param
 from twin.limits import MAX_VIDEO_FRAMES
 from twin.render.encoder import _ENCODE_NS_PER_PX, _FFmpeg
 from twin.render.frames import DEFAULT_CAMERA, DEFAULT_FPS, DEFAULT_SIZE, QUALITY_PRESETS, QualityPreset, _N_BUFFERS, _SWITCH_INTERVAL_S, auto_speedup, frame_count, frame_times_s, interpolate_qpos
 from twin.render.gl import GL_CHOICE, require_gl
 from twin.render.record import RunRecord
-from twin.render.scene import SceneRenderer, _check_camera, camera_names, check_size, display_qpos
+from twin.render.scene import SceneRenderer, _check_camera, camera_names, check_frame_size, check_size, check_spin, display_qpos
 
 
 # ------------------------------------------------------------------------------------------------
@@ -80,35 +80,72 @@ class VideoReport:
         return self.n_frames / self.wall_s if self.wall_s > 0 else float("nan")
 
 
-def resolve_clip(settings: VideoSettings, run_start_s: float, run_end_s: float) -> tuple[float, float, float]:
-    """(start, end, speedup) of the clip, validated against the run.
+def check_settings(settings: VideoSettings, cameras: list[str] | None = None,
+                   buffer_size: tuple[int, int] | None = None) -> None:
+    """The one check of every video setting on its own (the run's span is `resolve_clip`'s).
+
+    Args:
+        settings: what to render.
+        cameras: the scene's camera names (with the free ones); None = not checked here (the scene
+            checks its camera when the renderer is made).
+        buffer_size: the scene's off-screen buffer (width, height); None = not checked here.
 
     Raises:
-        TwinInputError: start >= end, a bound outside the run, fps/speedup not positive, or a clip
-            shorter than one frame.
+        TwinInputError: fps or speedup not a positive number, start or end not finite, start >= end, an
+            unknown quality, spin mode or camera, a frame size that is odd, too small or too large.
     """
-    if not (settings.fps > 0 and math.isfinite(settings.fps)):
-        raise TwinInputError(f"--fps must be a positive number, got {settings.fps:g}")
-    if settings.speedup is not None and not (settings.speedup > 0 and math.isfinite(settings.speedup)):
-        raise TwinInputError(f"--speedup must be a positive number, got {settings.speedup:g}")
+    if not (math.isfinite(settings.fps) and settings.fps > 0):
+        raise TwinInputError(f"{param('fps')} must be a positive number, got {settings.fps:g}")
+    if settings.speedup is not None and not (math.isfinite(settings.speedup) and settings.speedup > 0):
+        raise TwinInputError(f"{param('speedup')} must be a positive number (or None: auto), got {settings.speedup:g}")
+    for name, value in (("start_s", settings.start_s), ("end_s", settings.end_s)):
+        if value is not None and not math.isfinite(value):
+            raise TwinInputError(f"{param(name)} must be a finite number of seconds, got {value:g}")
+    if settings.start_s is not None and settings.end_s is not None and settings.start_s >= settings.end_s:
+        raise TwinInputError(f"{param('start_s')} {settings.start_s:g} s must be before {param('end_s')} "
+                             f"{settings.end_s:g} s")
+    if settings.quality not in QUALITY_PRESETS:
+        raise TwinInputError(f"{param('quality')} must be one of {', '.join(QUALITY_PRESETS)}, got {settings.quality!r}")
+    check_spin(settings.spin)
+    if cameras is not None:
+        _check_camera(settings.camera, cameras)
+    if buffer_size is not None:
+        check_frame_size(settings.width, settings.height, *buffer_size)
+
+
+def check_video_path(path: str | os.PathLike[str]) -> None:
+    """An H.264 video goes into an .mp4 file."""
+    if os.path.splitext(os.fspath(path))[1].lower() != ".mp4":
+        raise TwinInputError(f"{param('video_path')} '{os.fspath(path)}' must end in .mp4 (the video is H.264 in an "
+                             "MP4 file)")
+
+
+def resolve_clip(settings: VideoSettings, run_start_s: float, run_end_s: float) -> tuple[float, float, float]:
+    """(start, end, speedup) of the clip, checked against the run (the settings themselves: `check_settings`).
+
+    Raises:
+        TwinInputError: start >= end, a bound outside the run, too many frames, or a clip shorter than one
+            frame.
+    """
     start = run_start_s if settings.start_s is None else float(settings.start_s)
     end = run_end_s if settings.end_s is None else float(settings.end_s)
     if start >= end:
-        raise TwinInputError(f"--start {start:g} s must be before --end {end:g} s")
+        raise TwinInputError(f"{param('start_s')} {start:g} s must be before {param('end_s')} {end:g} s")
     tol = 1e-6 * max(1.0, abs(run_end_s))
     if start < run_start_s - tol or start >= run_end_s:
-        raise TwinInputError(f"--start {start:g} s is outside the run ({run_start_s:g} .. {run_end_s:g} s)")
+        raise TwinInputError(f"{param('start_s')} {start:g} s is outside the run ({run_start_s:g} .. {run_end_s:g} s)")
     if end > run_end_s + tol:
-        raise TwinInputError(f"--end {end:g} s is past the end of the run ({run_end_s:g} s)")
+        raise TwinInputError(f"{param('end_s')} {end:g} s is past the end of the run ({run_end_s:g} s)")
     end = min(end, run_end_s)
     speedup = auto_speedup(end - start) if settings.speedup is None else float(settings.speedup)
-    n_float = (end - start) * settings.fps / speedup  # a float first: --fps 1e300 must not overflow int()
+    n_float = (end - start) * settings.fps / speedup  # a float first: fps 1e300 must not overflow int()
     if not n_float <= MAX_VIDEO_FRAMES:
-        raise TwinInputError(f"the clip {start:g} .. {end:g} s makes {n_float:.3g} frames at --fps {settings.fps:g} and "
-                             f"--speedup {speedup:g}, more than the limit of {MAX_VIDEO_FRAMES}")
+        raise TwinInputError(f"the clip {start:g} .. {end:g} s makes {n_float:.3g} frames at {param('fps')} "
+                             f"{settings.fps:g} and {param('speedup')} {speedup:g}, more than the limit of "
+                             f"{MAX_VIDEO_FRAMES}")
     if frame_count(start, end, settings.fps, speedup) < 1:
-        raise TwinInputError(f"the clip {start:g} .. {end:g} s is shorter than one frame at --fps {settings.fps:g} "
-                             f"and --speedup {speedup:g}")
+        raise TwinInputError(f"the clip {start:g} .. {end:g} s is shorter than one frame at {param('fps')} "
+                             f"{settings.fps:g} and {param('speedup')} {speedup:g}")
     return start, end, speedup
 
 
@@ -179,15 +216,13 @@ def render_video(path: str | os.PathLike[str], scene_path: str | os.PathLike[str
     from twin.forward.sim import build_model
 
     out = check_writable_file(path, force=True)
-    if out.suffix.lower() != ".mp4":
-        raise TwinInputError(f"--video '{out}' must end in .mp4 (H.264 MP4)")
+    check_video_path(out)
+    check_settings(settings)
     start, end, speedup = resolve_clip(settings, record.start_s, record.end_s)
-    if settings.quality not in QUALITY_PRESETS:
-        raise TwinInputError(f"--quality must be one of {', '.join(QUALITY_PRESETS)}, got {settings.quality!r}")
     model, _ = build_model(scene_path, params)
     if model.nq != record.qpos.shape[1]:
         raise TwinInputError(f"the trajectory has {record.qpos.shape[1]} positions per state, scene "
-                             f"'{scene_path}' has nq = {model.nq}: render it with the scene of the run (--scene)")
+                             f"'{scene_path}' has nq = {model.nq}: render it with the scene of the run ({param('scene')})")
     _check_camera(settings.camera, camera_names(model))
     check_size(model, settings.width, settings.height)
     require_gl()

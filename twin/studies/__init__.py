@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from twin.errors import TwinInputError
+from twin.errors import TwinInputError, param
 from twin.limits import MAX_RATIOS
 from twin.runs import DEFAULT_SCENE, MODELS, check_model, run_model
 
@@ -47,7 +47,7 @@ def _parse_float(text: str, what: str) -> float:
     return x
 
 
-def parse_ratios(spec: str, what: str = "--fr") -> list[float]:
+def parse_ratios(spec: str, what: str = param("final_ratios")) -> list[float]:
     """Final ratios from `start:stop:step` or a comma list.
 
     The range is start, start + step, ... up to and including stop, within step/2 (that is, the

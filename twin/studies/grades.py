@@ -34,9 +34,9 @@ import numpy as np
 
 from twin.backward import cycle_intervals, run_backward
 from twin.components import build_components
-from twin.config import VehicleParams
+from twin.config import VehicleParams, load_study_figures
 from twin.cycles import Cycle
-from twin.errors import TwinInputError
+from twin.errors import TwinInputError, param
 from twin.physics import road_load, vehicle
 from twin.studies import DEFAULT_SCENE, check_model, describe, new_figure, rows_to_csv, run_model
 
@@ -47,6 +47,12 @@ CSV_COLUMNS = ("profile", "fr", "energy_battery_net_wh", "consumption_wh_per_km"
 MAX_ANGLE_RAD = math.pi / 4.0  # grade 1 (100 %): the steepest a Cycle accepts
 SMOOTH_MAX_GRADE = 0.25  # the smooth generator clips its grade to +/- 25 %
 SMOOTH_MODES = 24  # random cosines per smooth profile
+SMOOTH_RMS_GRADE = 0.02
+"""Default RMS grade of the smooth generator about its mean (2 %; the twin's choice, not the study's)."""
+SMOOTH_CORR_LENGTH_M = 300.0
+"""Default correlation length of the smooth generator, in distance (the twin's choice, not the study's)."""
+SEED = 1
+"""Default seed of a profile set."""
 
 
 # ----------------------------------------------------------------------------------------------- helpers
@@ -109,8 +115,8 @@ def paper_profiles(limit_rad: np.ndarray, n_profiles: int, seed: int) -> np.ndar
     return np.tan(u * limit_rad[None, :])
 
 
-def smooth_profiles(cycle: Cycle, n_profiles: int, seed: int, rms_grade: float = 0.02,
-                    corr_length_m: float = 300.0, net_climb: float = 0.0,
+def smooth_profiles(cycle: Cycle, n_profiles: int, seed: int, rms_grade: float = SMOOTH_RMS_GRADE,
+                    corr_length_m: float = SMOOTH_CORR_LENGTH_M, net_climb: float = 0.0,
                     max_grade: float = SMOOTH_MAX_GRADE) -> np.ndarray:
     """Distance-based smooth grades (rise/run), shape (n_profiles, samples).
 
@@ -124,15 +130,15 @@ def smooth_profiles(cycle: Cycle, n_profiles: int, seed: int, rms_grade: float =
             needs a mean grade beyond `max_grade`.
     """
     if not rms_grade > 0.0:
-        raise TwinInputError(f"--rms-grade-pct must be > 0, got {100 * rms_grade:g}")
+        raise TwinInputError(f"{param('rms_grade')} must be > 0, got {100 * rms_grade:g}")
     if not corr_length_m > 0.0:
-        raise TwinInputError(f"--corr-length-m must be > 0, got {corr_length_m:g}")
+        raise TwinInputError(f"{param('corr_length_m')} must be > 0, got {corr_length_m:g}")
     s = sample_distance_m(cycle)
     dist = s[-1]
     if dist <= 0.0:
         raise TwinInputError(f"cycle '{cycle.name}' covers no distance: a distance-based grade needs motion")
     if abs(net_climb) >= 0.95 * max_grade * dist:
-        raise TwinInputError(f"--net-climb-m {net_climb:g} over {dist / 1000:.2f} km needs a mean grade of "
+        raise TwinInputError(f"{param('net_climb_m')} {net_climb:g} over {dist / 1000:.2f} km needs a mean grade of "
                              f"{100 * net_climb / dist:.1f} %, beyond the {100 * max_grade:g} % the smooth "
                              f"generator allows")
     rng = np.random.default_rng(seed)
@@ -157,8 +163,8 @@ def smooth_profiles(cycle: Cycle, n_profiles: int, seed: int, rms_grade: float =
 
 
 def make_profiles(params: VehicleParams, cycle: Cycle, final_ratios: Sequence[float], n_profiles: int, seed: int,
-                  generator: str = "paper", gear_strategy: str | None = None, rms_grade: float = 0.02,
-                  corr_length_m: float = 300.0, net_climb: float | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+                  generator: str = "paper", gear_strategy: str | None = None, rms_grade: float = SMOOTH_RMS_GRADE,
+                  corr_length_m: float = SMOOTH_CORR_LENGTH_M, net_climb: float | None = None) -> tuple[np.ndarray, np.ndarray | None]:
     """The profile set (grades per sample) and, for 'paper', the psi_max limit per sample [rad].
 
     Raises:
@@ -167,10 +173,10 @@ def make_profiles(params: VehicleParams, cycle: Cycle, final_ratios: Sequence[fl
     if generator not in GENERATORS:
         raise TwinInputError(f"unknown grade generator {generator!r} (valid: {', '.join(GENERATORS)})")
     if int(n_profiles) < 1:
-        raise TwinInputError(f"--profiles must be at least 1, got {n_profiles}")
+        raise TwinInputError(f"{param('n_profiles')} must be at least 1, got {n_profiles}")
     if generator == "paper":
         if net_climb is not None:
-            raise TwinInputError("--net-climb-m applies to --generator smooth (the paper's grades only climb, "
+            raise TwinInputError(f"{param('net_climb_m')} applies to {param('generator')} smooth (the paper's grades only climb, "
                                  "their height is whatever the draw gives)")
         limit = gradability_limit_rad(params, cycle, final_ratios, gear_strategy)
         return paper_profiles(limit, n_profiles, seed), limit
@@ -199,10 +205,10 @@ def _run_profiles(model: str, params: VehicleParams, cycle: Cycle, final_ratios:
     return rows
 
 
-def run_grades(params: VehicleParams, cycle: Cycle, final_ratios: Sequence[float], n_profiles: int = 80,
-               seed: int = 1, generator: str = "paper", model: str = "backward", gear_strategy: str | None = None,
-               scene: str = DEFAULT_SCENE, executor: Any = None, rms_grade: float = 0.02,
-               corr_length_m: float = 300.0, net_climb: float | None = None,
+def run_grades(params: VehicleParams, cycle: Cycle, final_ratios: Sequence[float], n_profiles: int | None = None,
+               seed: int = SEED, generator: str = "paper", model: str = "backward", gear_strategy: str | None = None,
+               scene: str = DEFAULT_SCENE, executor: Any = None, rms_grade: float = SMOOTH_RMS_GRADE,
+               corr_length_m: float = SMOOTH_CORR_LENGTH_M, net_climb: float | None = None,
                keep_profiles: bool = False) -> dict[str, Any]:
     """The grade study: one profile set, every ratio, statistics and savings against the first ratio.
 
@@ -210,7 +216,8 @@ def run_grades(params: VehicleParams, cycle: Cycle, final_ratios: Sequence[float
         params: base parameters.
         cycle: the cycle (its own grade is replaced).
         final_ratios: the ratios; the first is the baseline of the savings.
-        n_profiles: number of profiles (>= 1).
+        n_profiles: number of profiles (>= 1); None = the study's (`grade_profiles_per_ratio` of the study
+            figures, 80).
         seed: seed of the profile set.
         generator: 'paper' or 'smooth'.
         model: 'backward' or 'forward'.
@@ -228,6 +235,8 @@ def run_grades(params: VehicleParams, cycle: Cycle, final_ratios: Sequence[float
         (net climb, mean and max grade), ``runs`` (one row per profile and ratio, profile order).
     """
     check_model(model)
+    if n_profiles is None:
+        n_profiles = load_study_figures(params).grade_profiles_per_ratio
     frs = [float(x) for x in final_ratios]
     if not frs:
         raise TwinInputError("the grade study needs at least one final ratio")

@@ -34,7 +34,7 @@ import numpy as np
 
 from twin.config import VehicleParams, apply_overrides
 from twin.cycles import Cycle
-from twin.errors import TwinInputError
+from twin.errors import TwinInputError, param
 from twin.results import PACK_SOC_TOL, pack_end_flags
 from twin.studies import DEFAULT_SCENE, check_model, new_figure, rows_to_csv, run_model
 from twin.units import J_TO_WH
@@ -62,7 +62,7 @@ def run_range(params: VehicleParams, cycle: Cycle, model: str = "backward", gear
     """
     check_model(model)
     if max_repetitions < 1:
-        raise TwinInputError(f"--max-repetitions must be at least 1, got {max_repetitions}")
+        raise TwinInputError(f"{param('max_repetitions')} must be at least 1, got {max_repetitions}")
     if cycle.distance_m <= 0.0:
         raise TwinInputError(f"cycle '{cycle.name}' covers no distance: no range can be measured")
     b = params.battery

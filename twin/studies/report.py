@@ -27,8 +27,13 @@ from twin.units import J_TO_WH
 CYCLES = ("nedc", "wltc2", "wltc3b")
 CYCLE_LABEL = {"nedc": "NEDC", "wltc2": "WLTC-2", "wltc3b": "WLTC-3 (3b)"}
 SHORT_LABEL = {"nedc": "NEDC", "wltc2": "WLTC-2", "wltc3b": "WLTC-3"}
-RATIOS = (4.3, 3.54)
 FIGURE_IDS = ("fig7", "fig8", "fig10", "fig11", "fig12", "fig13", "fig14", "fig15")
+
+
+def study_ratios(params: VehicleParams) -> tuple[float, float]:
+    """The study's two axles (original, new): `final_ratios` of the parameter set's study figures."""
+    r_old, r_new = load_study_figures(params).final_ratios
+    return float(r_old), float(r_new)
 
 
 def _png_b64(fig: Any) -> str:
@@ -57,14 +62,15 @@ def _table(head: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
 
 def cycle_pairs(params: VehicleParams, gear_strategy: str | None = None) -> dict[str, Any]:
     """Per cycle and ratio: SOC at the end, terminal energy, and the energy over the seconds both ratios follow."""
+    ratios = study_ratios(params)
     out = {}
     for name in CYCLES:
         cyc = load_cycle(name)
-        runs = {fr: run_backward(params.with_final_ratio(fr), cyc, gear_strategy) for fr in RATIOS}
+        runs = {fr: run_backward(params.with_final_ratio(fr), cyc, gear_strategy) for fr in ratios}
         both = np.ones(len(cyc) - 1, dtype=bool)
         for r in runs.values():
             both &= ~np.asarray(r.series["infeasible"], dtype=bool)
-        dt = runs[RATIOS[0]].series["dt_s"]
+        dt = runs[ratios[0]].series["dt_s"]
         per = {}
         for fr, r in runs.items():
             s = r.summary
@@ -74,7 +80,7 @@ def cycle_pairs(params: VehicleParams, gear_strategy: str | None = None) -> dict
                 "infeasible_s": s["trace"]["infeasible_s"], "overspeed_s": s["backward"]["trace"]["overspeed_s"],
                 "energy_both_follow_wh": float((r.series["battery_terminal_power_w"][both] * dt[both]).sum()) * J_TO_WH,
             }
-        a, b = per[f"{RATIOS[0]:g}"], per[f"{RATIOS[1]:g}"]
+        a, b = per[f"{ratios[0]:g}"], per[f"{ratios[1]:g}"]
         out[name] = {"ratios": per, "distance_km": cyc.distance_m / 1000.0, "both_follow_s": float(dt[both].sum()),
                      "duration_s": cyc.duration_s,
                      "saving_wh": a["energy_terminal_wh"] - b["energy_terminal_wh"],
@@ -91,9 +97,10 @@ def _pairs_figure(pairs: dict[str, Any], key: str, ylabel: str, title: str, pape
     from twin.studies import new_figure
 
     fig, (ax,) = new_figure(width_in=7.5, height_in=3.8)
+    ratios = [float(k) for k in pairs[CYCLES[0]]["ratios"]]  # the two axles cycle_pairs ran
     x = np.arange(len(CYCLES))
     w = 0.38
-    for k, fr in enumerate(RATIOS):
+    for k, fr in enumerate(ratios):
         vals = [pairs[c]["ratios"][f"{fr:g}"][key] for c in CYCLES]
         bars = ax.bar(x + (k - 0.5) * w, vals, w * 0.95, color=f"C{k}", label=f"twin, final ratio {fr:g}")
         ax.bar_label(bars, fmt="%.1f", fontsize=7)
@@ -106,7 +113,7 @@ def _pairs_figure(pairs: dict[str, Any], key: str, ylabel: str, title: str, pape
     ax.grid(alpha=0.3, axis="y")
     ax.legend(fontsize=8, loc="lower right")
     if key == "soc_end_pct":
-        lo = min(min(pairs[c]["ratios"][f"{fr:g}"][key] for fr in RATIOS for c in CYCLES),
+        lo = min(min(pairs[c]["ratios"][f"{fr:g}"][key] for fr in ratios for c in CYCLES),
                  min(paper.values()) if paper else 100.0)
         ax.set_ylim(lo - 2.0, 100.5)
     return fig
@@ -129,11 +136,13 @@ def _differences(pairs: dict[str, Any], sw: dict[str, Any], top: dict[str, Any],
                  gr: dict[str, Any], params: VehicleParams) -> list[str]:
     """Plain statements of where the twin differs from the study, with the reason (worded from the numbers)."""
     paper = load_study_figures(params)
+    ratios = r_old, r_new = study_ratios(params)
+    k_old, k_new = f"{r_old:g}", f"{r_new:g}"
     out = []
     peak_kw = params.motor.peak_power_w / 1000.0
     top_l = {b["fr"]: b for b in top["max"]}
-    t43, t354 = top_l[4.3], top_l[3.54]
-    behind = {c: [pairs[c]["ratios"][f"{fr:g}"]["infeasible_s"] for fr in RATIOS] for c in CYCLES}
+    t43, t354 = top_l[r_old], top_l[r_new]
+    behind = {c: [pairs[c]["ratios"][f"{fr:g}"]["infeasible_s"] for fr in ratios] for c in CYCLES}
     any_behind = any(v > 0 for vs in behind.values() for v in vs)
     none_feasible = [c for c in CYCLES if sw["cycles"][c]["optimum_fr"] is None]
     if none_feasible:
@@ -142,12 +151,12 @@ def _differences(pairs: dict[str, Any], sw: dict[str, Any], top: dict[str, Any],
             f"ratio of the sweep (Fig. 7: no feasible point there, so no optimum). With the study's data (peak motor "
             f"power {peak_kw:.2f} kW, road load of Table 1) the van tops out at {t43['top_speed_loaded_kmh']:.1f} km/h "
             f"against the road load, below the NEDC's 120 km/h and the WLTC-3 Extra-High phase (131 km/h); with the "
-            f"4.3 axle the motor also reaches its speed limit at {t43['top_speed_unloaded_kmh']:.1f} km/h in 5th. "
+            f"{k_old} axle the motor also reaches its speed limit at {t43['top_speed_unloaded_kmh']:.1f} km/h in 5th. "
             f"The WLTCs also ask for accelerations beyond the motor's power (by its power-to-mass ratio the van is a "
             f"WLTC class 1 vehicle).")
     if any_behind:
         out.append("Seconds behind the trace on one cycle: " + "; ".join(
-            f"{CYCLE_LABEL[c]} {behind[c][0]:.0f} s at 4.3, {behind[c][1]:.0f} s at 3.54" for c in CYCLES)
+            f"{CYCLE_LABEL[c]} {behind[c][0]:.0f} s at {k_old}, {behind[c][1]:.0f} s at {k_new}" for c in CYCLES)
             + ". Where the van cannot follow, the backward model drives it at full power until it is back on the "
               "trace (as R83 asks of a dyno driver), so both axles drive nearly the same distance and their energies "
               "compare; the forward MuJoCo model does the same with its PI driver (`twin compare` measures how far "
@@ -156,23 +165,23 @@ def _differences(pairs: dict[str, Any], sw: dict[str, Any], top: dict[str, Any],
                       for c in CYCLES)
     contrary = [c for c in CYCLES if pairs[c]["saving_wh"] < 0]
     out.append(
-        f"Whole cycles, energy of 4.3 minus 3.54 at the terminals: {whole}; the study measured savings of "
-        f"{paper.saving_wh['nedc']:g} Wh (NEDC) to {paper.saving_wh['wltc3b']:g} Wh (WLTC-3) with 3.54."
+        f"Whole cycles, energy of {k_old} minus {k_new} at the terminals: {whole}; the study measured savings of "
+        f"{paper.saving_wh['nedc']:g} Wh (NEDC) to {paper.saving_wh['wltc3b']:g} Wh (WLTC-3) with {k_new}."
         + (f" The twin has the sign the other way round on {', '.join(CYCLE_LABEL[c] for c in contrary)}: there "
-           f"the 4.3 axle skips more of the fast part of the trace (motor speed limit), and the energy it does not "
+           f"the {k_old} axle skips more of the fast part of the trace (motor speed limit), and the energy it does not "
            f"spend there outweighs its lower efficiency." if contrary else ""))
     out.append(
         "Like for like, over the seconds that both axles follow: " + "; ".join(
             f"{CYCLE_LABEL[c]} {pairs[c]['saving_both_follow_wh']:+.1f} Wh "
             f"({pairs[c]['saving_both_follow_pct']:+.2f} %, "
             f"over {pairs[c]['both_follow_s']:.0f} of {pairs[c]['duration_s']:.0f} s)" for c in CYCLES)
-        + f" saved by 3.54, against the study's +{paper.saving_pct['nedc']:g} % (NEDC) to "
+        + f" saved by {k_new}, against the study's +{paper.saving_pct['nedc']:g} % (NEDC) to "
           f"+{paper.saving_pct['wltc3b']:g} % (WLTC-3). The twin's motor loss map is "
           "chosen (models/van), not measured; how much a shorter axle gains depends on it.")
-    soc = {c: pairs[c]["ratios"]["4.3"]["soc_end_pct"] for c in CYCLES}
+    soc = {c: pairs[c]["ratios"][k_old]["soc_end_pct"] for c in CYCLES}
     ps = paper.soc_end_pct
     out.append(
-        "State of charge after one cycle from full, 4.3 axle (Fig. 10): " + "; ".join(
+        f"State of charge after one cycle from full, {k_old} axle (Fig. 10): " + "; ".join(
             f"{CYCLE_LABEL[c]} {soc[c]:.2f} % ({_cmp(soc[c], ps[c], 5e-4)} the study's {ps[c]:g} %)" for c in CYCLES)
         + f". The study has WLTC-2 {_cmp(ps['wltc2'], ps['nedc'], 5e-4)} NEDC; the twin has it "
           f"{_cmp(soc['wltc2'], soc['nedc'], 5e-4)} (WLTC-2 covers {pairs['wltc2']['distance_km']:.1f} km against "
@@ -183,21 +192,21 @@ def _differences(pairs: dict[str, Any], sw: dict[str, Any], top: dict[str, Any],
     kwh = params.battery.rated_energy_kwh
     out.append(
         f"The study's own numbers do not fit together: its savings and percentages (Sec. 7.4) imply measured cycle "
-        f"energies of about {e_nedc:.0f} Wh (NEDC) and {e_w3:.0f} Wh (WLTC-3) with the 3.54 axle (saving / "
+        f"energies of about {e_nedc:.0f} Wh (NEDC) and {e_w3:.0f} Wh (WLTC-3) with the {k_new} axle (saving / "
         f"percentage), i.e. about {e_nedc / pairs['nedc']['distance_km']:.0f} and "
         f"{e_w3 / pairs['wltc3b']['distance_km']:.0f} Wh/km, while its SOC figures (Sec. 5.2) mean "
         f"{(100 - ps['nedc']) / 100 * kwh * 1000:.0f} Wh and {(100 - ps['wltc3b']) / 100 * kwh * 1000:.0f} Wh of a "
-        f"{kwh:g} kWh pack. The twin uses {pairs['nedc']['ratios']['4.3']['energy_terminal_wh']:.0f} Wh on NEDC "
-        f"(4.3). The model-against-test discrepancies of Fig. 14 "
+        f"{kwh:g} kWh pack. The twin uses {pairs['nedc']['ratios'][k_old]['energy_terminal_wh']:.0f} Wh on NEDC "
+        f"({k_old}). The model-against-test discrepancies of Fig. 14 "
         f"({_span([d for by in paper.model_vs_test_pct.values() for d in by.values()], '+.2f')}) cannot be redone "
         "without the measured energies, which the study gives only as a plot.")
-    v43, v354 = paper.top_speed_kph_by_final_ratio[4.3], paper.top_speed_kph_by_final_ratio[3.54]
+    v43, v354 = paper.top_speed_kph_by_final_ratio[r_old], paper.top_speed_kph_by_final_ratio[r_new]
     out.append(
-        f"Top speed (Fig. 8): with the dyno unloaded the twin gives {t43['top_speed_unloaded_kmh']:.1f} km/h at 4.3 "
+        f"Top speed (Fig. 8): with the dyno unloaded the twin gives {t43['top_speed_unloaded_kmh']:.1f} km/h at {k_old} "
         f"(study: {v43:.0f} km/h; the motor speed limit was chosen to match it) and {t354['top_speed_unloaded_kmh']:.1f} "
-        f"km/h at 3.54 (study: {v354:.0f} km/h): the twin scales with the ratio ({v43:.0f} x 4.3 / 3.54 = "
-        f"{v43 * 4.3 / 3.54:.1f} km/h), the measurement did not quite. Against the road load the twin tops out at "
-        f"{t43['top_speed_loaded_kmh']:.1f} km/h (4.3) and {t354['top_speed_loaded_kmh']:.1f} km/h (3.54), limited "
+        f"km/h at {k_new} (study: {v354:.0f} km/h): the twin scales with the ratio ({v43:.0f} x {k_old} / {k_new} = "
+        f"{v43 * r_old / r_new:.1f} km/h), the measurement did not quite. Against the road load the twin tops out at "
+        f"{t43['top_speed_loaded_kmh']:.1f} km/h ({k_old}) and {t354['top_speed_loaded_kmh']:.1f} km/h ({k_new}), limited "
         "by power.")
     eff_ok = [p for p in st["points"] if p["status"] == "ok"]
     lo = [p["efficiency"] for p in eff_ok if p["speed_kmh"] < 60]
@@ -217,9 +226,9 @@ def _differences(pairs: dict[str, Any], sw: dict[str, Any], top: dict[str, Any],
         out.append(
             f"Road grades (Fig. 11-12): on {gr['profiles']} profiles drawn as in the study the twin gives a mean "
             f"saving "
-            f"of {sv['saving_wh']['mean']:+.0f} Wh ({sv['saving_pct']['mean']:+.1f} %) for 3.54 against 4.3 (the "
-            f"study: lower energy with 3.54); {gr['per_ratio'][0]['runs_infeasible']} of {gr['profiles']} runs at 4.3 "
-            f"and {gr['per_ratio'][1]['runs_infeasible']} at 3.54 fall behind the trace somewhere, so the remark on "
+            f"of {sv['saving_wh']['mean']:+.0f} Wh ({sv['saving_pct']['mean']:+.1f} %) for {k_new} against {k_old} (the "
+            f"study: lower energy with {k_new}); {gr['per_ratio'][0]['runs_infeasible']} of {gr['profiles']} runs at {k_old} "
+            f"and {gr['per_ratio'][1]['runs_infeasible']} at {k_new} fall behind the trace somewhere, so the remark on "
             "whole-cycle comparisons applies here too. The study's grades are a fresh random slope every second "
             f"(mean {gr['profiles_stats']['mean_grade_pct']:.1f} %, net climb about "
             f"{gr['profiles_stats']['net_climb_m']['mean']:.0f} m over the cycle): `twin grades --generator smooth` "
@@ -244,6 +253,8 @@ def efficiency_text(paper: StudyFigures) -> str:
 
 def _study_cycle_energies(paper: StudyFigures) -> str:
     """The study's cycle-energy figures (Sec. 7.4) in words."""
+    r_old, r_new = paper.final_ratios
+    k_old, k_new = f"{r_old:g}", f"{r_new:g}"
     w, pct, mvt = paper.saving_wh, paper.saving_pct, paper.model_vs_test_pct
     lo, hi = paper.saving_range_pct
 
@@ -253,7 +264,7 @@ def _study_cycle_energies(paper: StudyFigures) -> str:
         return f"between {d_lo:+.2f} % ({SHORT_LABEL[c_lo]}) and {d_hi:+.2f} % ({SHORT_LABEL[c_hi]})"
 
     return (f"savings from {w['nedc']:g} Wh (NEDC) to {w['wltc3b']:g} Wh (WLTC-3), +{pct['nedc']:g} % and "
-            f"+{pct['wltc3b']:g} %; model against test with 4.3 {between(4.3)}, with 3.54 {between(3.54)}; "
+            f"+{pct['wltc3b']:g} %; model against test with {k_old} {between(r_old)}, with {k_new} {between(r_new)}; "
             f"{lo:g} % to {hi:g} % saving overall")
 
 
@@ -331,6 +342,8 @@ def study_fit(params: VehicleParams, gear_strategy: str | None = None) -> dict[s
 
 def study_fit_text(sf: dict[str, Any], pairs: dict[str, Any], paper: StudyFigures) -> list[str]:
     """The study-fit section's paragraphs, worded from its numbers."""
+    r_old, r_new = paper.final_ratios
+    k_old, k_new = f"{r_old:g}", f"{r_new:g}"
     changed = "; ".join(f"{k} {a:.4g} -> {b:.4g}" if isinstance(a, float) and isinstance(b, float) else
                         f"{k} {a} -> {b}" for k, (a, b) in sf["changed"].items())
     missed = sorted((r for r in sf["targets"] if r["met"] == "no"), key=lambda r: -abs(r["residual_sigma"]))
@@ -347,7 +360,7 @@ def study_fit_text(sf: dict[str, Any], pairs: dict[str, Any], paper: StudyFigure
             f"{r['target']} (study {r['value']}, fit {r['model_after']:.2f}, {r['residual_sigma']:+.1f} sigma)"
             for r in missed) + ".")
     fc = sf["cycles"]
-    out.append("Saving of 3.54 against 4.3 the study-fit van predicts (whole cycles, at the terminals): " + "; ".join(
+    out.append(f"Saving of {k_new} against {k_old} the study-fit van predicts (whole cycles, at the terminals): " + "; ".join(
         f"{CYCLE_LABEL[c]} {fc[c]['saving_wh']:+.1f} Wh ({fc[c]['saving_pct']:+.2f} %)" for c in CYCLES)
         + " (over the seconds both axles follow: " + "; ".join(
         f"{CYCLE_LABEL[c]} {fc[c]['saving_both_follow_wh']:+.1f} Wh ({fc[c]['saving_both_follow_pct']:+.2f} %)"
@@ -367,36 +380,39 @@ def _study_fit_html(sf: dict[str, Any], pairs: dict[str, Any], paper: StudyFigur
     rows = [[t["target"], t["value"], t["sigma"], t["source"], t["model_params"], r(t["residual_params"]),
              t["model_after"], r(t["residual_sigma"]), t["met"]] for t in sf["targets"]]
     fc = sf["cycles"]
-    cyc = [[CYCLE_LABEL[c], fc[c]["ratios"]["4.3"]["energy_terminal_wh"], fc[c]["ratios"]["3.54"]["energy_terminal_wh"],
+    k_old, k_new = (f"{x:g}" for x in paper.final_ratios)
+    cyc = [[CYCLE_LABEL[c], fc[c]["ratios"][k_old]["energy_terminal_wh"], fc[c]["ratios"][k_new]["energy_terminal_wh"],
             fc[c]["saving_wh"], fc[c]["saving_pct"], fc[c]["saving_both_follow_wh"], fc[c]["saving_both_follow_pct"],
             pairs[c]["saving_wh"], pairs[c]["saving_pct"],
             (f"{paper.saving_wh[c]} Wh, +{paper.saving_pct[c]} %" if c in paper.saving_wh else None)] for c in CYCLES]
     return ("<h2>The study's figures as targets: the study-fit van</h2>"
             + "".join(f"<p>{_inline(x)}</p>" for x in study_fit_text(sf, pairs, paper))
             + _table(head, rows)
-            + _table(["cycle", "fit 4.3 [Wh]", "fit 3.54 [Wh]", "fit saving [Wh]", "[%]",
+            + _table(["cycle", f"fit {k_old} [Wh]", f"fit {k_new} [Wh]", "fit saving [Wh]", "[%]",
                       "fit, seconds both follow [Wh]", "[%]", "this van's saving [Wh]", "[%]", "study (test)"], cyc)
             + "<p>Residual r = (model &minus; study) / sigma, 0 on the allowed side of a bound; met: within 1 or 2 "
               "sigma, or no. <code>twin calibrate --targets models/van/study_targets.yaml --params "
               "models/van/study_fit.yaml</code> prints the table.</p>")
 
 
-def build_report(params: VehicleParams, profiles: int = 80, seed: int = 1, gear_strategy: str | None = None,
+def build_report(params: VehicleParams, profiles: int | None = None, seed: int = grades.SEED, gear_strategy: str | None = None,
                  sweep_ratios: Sequence[float] | None = None) -> tuple[str, dict[str, Any]]:
     """Run every study and lay out the page.
 
     Returns:
         (HTML text, the numbers shown, as a JSON-friendly dict).
     """
+    ratios = r_old, r_new = study_ratios(params)
+    k_old, k_new = f"{r_old:g}", f"{r_new:g}"
     frs = list(sweep_ratios) if sweep_ratios is not None else [round(3.0 + 0.05 * k, 12) for k in range(41)]
     sw = sweep.run_sweep(params, [load_cycle(c) for c in CYCLES], frs, gear_strategy=gear_strategy)
-    top = topspeed.run_topspeed(params, RATIOS)
+    top = topspeed.run_topspeed(params, ratios)
     pairs = cycle_pairs(params, gear_strategy)
     w3 = load_cycle("wltc3b")
-    gr = grades.run_grades(params, w3, RATIOS, profiles, seed, "paper", gear_strategy=gear_strategy,
+    gr = grades.run_grades(params, w3, ratios, profiles, seed, "paper", gear_strategy=gear_strategy,
                            keep_profiles=True)
-    st = steady.run_steady(params, tuple(load_study_figures(params).gears_by_speed_kph), RATIOS)  # the study's speeds
-    rng = range_test.run_ranges(params, w3, RATIOS, gear_strategy=gear_strategy)
+    st = steady.run_steady(params, tuple(load_study_figures(params).gears_by_speed_kph), ratios)  # the study's speeds
+    rng = range_test.run_ranges(params, w3, ratios, gear_strategy=gear_strategy)
     diffs = _differences(pairs, sw, top, st, gr, params)
     paper = load_study_figures(params)
 
@@ -416,7 +432,7 @@ def build_report(params: VehicleParams, profiles: int = 80, seed: int = 1, gear_
 
     # Fig. 8
     add("<h2>Fig. 8 &mdash; top speed per gear, and gradability</h2>")
-    add(_img("fig8", topspeed.figure(top), "Fig. 8: top speed per gear for final ratios 4.3 and 3.54 (road load and "
+    add(_img("fig8", topspeed.figure(top), f"Fig. 8: top speed per gear for final ratios {k_old} and {k_new} (road load and "
              "dyno unloaded); gradability against speed, eq. 8"))
     add(_table(["final ratio", "twin, road load [km/h]", "twin, unloaded [km/h]", "study (Sec. 6) [km/h]"],
                [[b["fr"], b["top_speed_loaded_kmh"], b["top_speed_unloaded_kmh"], b["paper_kmh"]] for b in top["max"]]))
@@ -428,21 +444,21 @@ def build_report(params: VehicleParams, profiles: int = 80, seed: int = 1, gear_
     add("<h2>Fig. 10 &mdash; state of charge at the end of each cycle</h2>")
     add(_img("fig10", _pairs_figure(pairs, "soc_end_pct", "SOC at the end|%", "SOC after one cycle from full charge",
                                      paper.soc_end_pct), "Fig. 10: SOC at the end of NEDC, WLTC-2 and WLTC-3, "
-             "final ratios 4.3 and 3.54"))
-    add(_table(["cycle", "twin 4.3 [%]", "twin 3.54 [%]", "study (Sec. 5.2) [%]"],
-               [[CYCLE_LABEL[c], pairs[c]["ratios"]["4.3"]["soc_end_pct"], pairs[c]["ratios"]["3.54"]["soc_end_pct"],
+             f"final ratios {k_old} and {k_new}"))
+    add(_table(["cycle", f"twin {k_old} [%]", f"twin {k_new} [%]", "study (Sec. 5.2) [%]"],
+               [[CYCLE_LABEL[c], pairs[c]["ratios"][k_old]["soc_end_pct"], pairs[c]["ratios"][k_new]["soc_end_pct"],
                  paper.soc_end_pct.get(c)] for c in CYCLES]))
     soc = paper.soc_end_pct
     add(f"<p>The study: SOC = {soc['nedc']:g} % (NEDC), {soc['wltc2']:g} % (WLTC-2) and {soc['wltc3b']:g} % (WLTC-3, "
         f"{paper.wltc3_distance_km:g} km, {paper.wltc3_max_speed_kph:g} km/h) from a full "
-        "battery; higher with 3.54 on every cycle (Fig. 10).</p>")
+        f"battery; higher with {k_new} on every cycle (Fig. 10).</p>")
 
     # Fig. 11, 12
     add("<h2>Fig. 11 and 12 &mdash; random road grades on WLTC-3</h2>")
     add(_img("fig11", grades.profile_figure(w3, gr["profiles_grade"], gr.get("limit_rad"), "paper"),
              "Fig. 11: one grade profile drawn as in the study (uniform between 0 and psi_max of eq. 8)"))
     add(_img("fig12", grades.figure(gr), f"Fig. 12: battery energy over {gr['profiles']} grade profiles, final "
-             "ratios 4.3 and 3.54"))
+             f"ratios {k_old} and {k_new}"))
     add(_table(["final ratio", "mean [Wh]", "std [Wh]", "min [Wh]", "max [Wh]", "mean [Wh/km]", "runs behind trace"],
                [[r["fr"], r["energy_battery_net_wh"]["mean"], r["energy_battery_net_wh"]["std"],
                  r["energy_battery_net_wh"]["min"], r["energy_battery_net_wh"]["max"],
@@ -450,7 +466,7 @@ def build_report(params: VehicleParams, profiles: int = 80, seed: int = 1, gear_
                 for r in gr["per_ratio"]]))
     n_grade = paper.grade_profiles_per_ratio
     add(f"<p>The study (Sec. 7.2): {2 * n_grade} runs, {n_grade} per ratio; lower energy with the 3.5 ratio than "
-        "with 4.3.</p>")
+        f"with {k_old}.</p>")
 
     # Fig. 13, 15
     add("<h2>Fig. 13 &mdash; energy in one minute at constant speed</h2>")
@@ -462,11 +478,11 @@ def build_report(params: VehicleParams, profiles: int = 80, seed: int = 1, gear_
     add("<h2>Fig. 14 &mdash; energy per cycle (model part)</h2>")
     add(_img("fig14", _pairs_figure(pairs, "energy_terminal_wh", "Battery energy (terminals)|Wh",
                                      "Energy per cycle, twin (backward model)"),
-             "Fig. 14 (model part): battery energy per cycle, final ratios 4.3 and 3.54"))
-    add(_table(["cycle", "twin 4.3 [Wh]", "twin 3.54 [Wh]", "saving [Wh]", "saving [%]",
+             f"Fig. 14 (model part): battery energy per cycle, final ratios {k_old} and {k_new}"))
+    add(_table(["cycle", f"twin {k_old} [Wh]", f"twin {k_new} [Wh]", "saving [Wh]", "saving [%]",
                 "saving, seconds both follow [Wh]", "[%]", "study saving (test)"],
-               [[CYCLE_LABEL[c], pairs[c]["ratios"]["4.3"]["energy_terminal_wh"],
-                 pairs[c]["ratios"]["3.54"]["energy_terminal_wh"], pairs[c]["saving_wh"], pairs[c]["saving_pct"],
+               [[CYCLE_LABEL[c], pairs[c]["ratios"][k_old]["energy_terminal_wh"],
+                 pairs[c]["ratios"][k_new]["energy_terminal_wh"], pairs[c]["saving_wh"], pairs[c]["saving_pct"],
                  pairs[c]["saving_both_follow_wh"], pairs[c]["saving_both_follow_pct"],
                  (f"{paper.saving_wh[c]} Wh, +{paper.saving_pct[c]} %" if c in paper.saving_wh else None)]
                 for c in CYCLES]))

@@ -18,7 +18,7 @@ from typing import Any
 
 from twin import runs
 from twin.config import VehicleParams, load_study_figures
-from twin.errors import TwinInputError
+from twin.errors import TwinInputError, param
 from twin.studies import DEFAULT_SCENE, check_model, new_figure, rows_to_csv
 
 DURATION_S = runs.STEADY_DURATION_S
@@ -61,7 +61,7 @@ def run_steady(params: VehicleParams, speeds_kmh: Sequence[float], final_ratios:
     check_model(model)
     for v in speeds_kmh:
         if not v > 0.0:
-            raise TwinInputError(f"--speeds must be > 0 km/h, got {v:g}")
+            raise TwinInputError(f"{param('speeds_kmh')} must be > 0 km/h, got {v:g}")
     from twin.executor import LocalExecutor, SerialExecutor
 
     if executor is None:

@@ -24,7 +24,7 @@ import numpy as np
 from twin.backward import sweep_backward
 from twin.results import require_audit
 from twin.gears import resolve_strategy
-from twin.config import VehicleParams
+from twin.config import VehicleParams, load_study_figures
 from twin.cycles import Cycle
 from twin.errors import TwinInputError
 from twin.studies import DEFAULT_SCENE, check_model, new_figure, rows_to_csv, run_model
@@ -149,7 +149,8 @@ def run_sweep(params: VehicleParams, cycles: Sequence[Cycle], final_ratios: Sequ
         pts = per_cycle[cyc.name]
         out_cycles[cyc.name] = {**optimum(pts), "gear_strategy": strategies[cyc.name],
                                 "distance_km": cyc.distance_m / 1000.0, "points": pts}
-    return {"model": model, "final_ratios": frs, "cycles": out_cycles}
+    return {"model": model, "final_ratios": frs, "cycles": out_cycles,
+            "study_final_ratios": [float(x) for x in load_study_figures(params).final_ratios]}
 
 
 def csv_rows(result: dict[str, Any]) -> list[dict[str, Any]]:
@@ -157,11 +158,14 @@ def csv_rows(result: dict[str, Any]) -> list[dict[str, Any]]:
     return [{"cycle": name, **p} for name, c in result["cycles"].items() for p in c["points"]]
 
 
-def figure(result: dict[str, Any], marks: Sequence[float] = (4.3, 3.54)):  # noqa: ANN201
+def figure(result: dict[str, Any], marks: Sequence[float] | None = None):  # noqa: ANN201
     """Fig. 7: consumption against final ratio per cycle; hollow markers where the van cannot follow the whole
-    trace, crosses where it also drives the cycle more slowly than the best ratio (its top speed is lower)."""
+    trace, crosses where it also drives the cycle more slowly than the best ratio (its top speed is lower).
+    Dashed lines mark `marks` (None: the study's two axles, `result["study_final_ratios"]`)."""
     from twin.plots import label
 
+    if marks is None:
+        marks = result.get("study_final_ratios", ())
     fig, (ax,) = new_figure(height_in=4.2)
     for k, (name, c) in enumerate(result["cycles"].items()):
         color = f"C{k}"
