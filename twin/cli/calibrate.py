@@ -57,7 +57,7 @@ def command_text(args: argparse.Namespace) -> str:
         argv += ["--out", args.out] + (["--force"] if args.force else [])
     if args.loss != "soft_l1":
         argv += ["--loss", args.loss]
-    if args.smooth != 1.0:
+    if args.smooth is not None:
         argv += ["--smooth", f"{args.smooth:g}"]
     return shlex.join(argv)
 
@@ -89,7 +89,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     if args.fit is None and (args.measured or args.out is not None):
         raise TwinInputError("calibrate: --fit KEY[,KEY...] is needed to fit measured runs or to write --out")
     keys = [k.strip() for k in (args.fit or "").split(",") if k.strip()]
-    if args.smooth < 0:
+    if args.smooth is not None and args.smooth < 0:
         raise TwinInputError(f"--smooth must be >= 0 s, got {args.smooth:g}")
     if args.check == "forward" and not args.measured:
         raise TwinInputError("--check forward needs MEASURED runs (it validates the fit on them)")
@@ -276,8 +276,9 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
                    help="bounds of one key (default: start +/- 50 %%, efficiencies <= 1; repeatable)")
     p.add_argument("--loss", choices=["linear", "soft_l1", "huber", "cauchy"], default="soft_l1",
                    help="robust loss of scipy.optimize.least_squares (default soft_l1)")
-    p.add_argument("--smooth", type=finite_number("--smooth"), default=1.0, metavar="S",
-                   help="average the measured speed over S seconds (default 1; 0 = off)")
+    p.add_argument("--smooth", type=finite_number("--smooth"), default=None, metavar="S",
+                   help="average the measured speed over S seconds (default: as `twin validate --model backward`, "
+                        "1; 0 = off)")
     p.add_argument("--check", choices=["forward"], default=None,
                    help="after the fit, validate the start and the fitted set with the forward (MuJoCo) model on "
                         "every run, as `twin validate --model forward` does, and say whether it confirms the fit "

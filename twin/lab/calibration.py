@@ -218,12 +218,16 @@ class _Problem:
 
 
 def calibrate(runs: list[MeasuredRun], bases: list[VehicleParams], keys: list[str],
-              bounds: dict[str, tuple[float, float]] | None = None, smooth_s: float = 1.0, step_s: float = 1.0,
+              bounds: dict[str, tuple[float, float]] | None = None, smooth_s: float | None = None, step_s: float = 1.0,
               loss: str = "soft_l1", extra: Sequence[ResidualBlock] = ()) -> dict[str, Any]:
     """Fit `keys` to the runs and the `extra` residual blocks; returns start and fitted values, standard
     errors, correlations, warnings."""
     from scipy.optimize import least_squares
 
+    if smooth_s is None:  # validation's smoothing of the measured speed for the backward model
+        from twin.lab.validation import DEFAULT_SMOOTH_S
+
+        smooth_s = DEFAULT_SMOOTH_S["backward"]
     if not keys:
         raise TwinInputError(f"{param('keys')}: name at least one parameter key")
     if len(set(keys)) != len(keys):

@@ -64,6 +64,8 @@ MAX_DROPOUT_FRACTION = 0.05
 """Largest share of an optional channel's samples that may be dropouts."""
 STANDSTILL_NOISE_KPH = 0.5
 """Negative speeds down to -0.5 km/h are sensor noise at rest and read as 0; below that, an error."""
+WHEEL_FORCE_MIN_SPEED_MPS = 1.0
+"""Wheel force from wheel power is read above this speed only (force from power is undefined at rest)."""
 POWER_AGREEMENT = 0.10
 """battery_power_w and V x I, both given, must agree to 10 % (RMS difference / RMS power)."""
 RATE_AGREEMENT = 0.02
@@ -151,7 +153,7 @@ class MeasuredRun:
             return self.channels["wheel_force_n"] * self.speed_mps
         return None
 
-    def wheel_force_n(self, min_speed_mps: float = 1.0) -> np.ndarray | None:
+    def wheel_force_n(self, min_speed_mps: float = WHEEL_FORCE_MIN_SPEED_MPS) -> np.ndarray | None:
         """Wheel force: logged, else wheel power / speed (NaN below `min_speed_mps`), else None."""
         if "wheel_force_n" in self.channels:
             return self.channels["wheel_force_n"]

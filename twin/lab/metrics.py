@@ -258,7 +258,8 @@ def j2951_metrics(
     }
 
 
-def gtr15_drive_quality(metrics_dict: dict[str, float], rmsse_limit_kmh: float = 1.3) -> dict[str, object]:
+def gtr15_drive_quality(metrics_dict: dict[str, float],
+                        rmsse_limit_kmh: float = GTR15_RMSSE_LIMITS_KMH[1]) -> dict[str, object]:
     """GTR 15 Annex 7 §7.3 drive-quality verdict from `j2951_metrics` output.
 
     Criteria (strict inequalities): −2.0 % < IWR < +4.0 % and RMSSE < `rmsse_limit_kmh`. GTR 15 lets the

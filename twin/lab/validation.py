@@ -28,11 +28,10 @@ from twin.config import VehicleParams
 from twin.cycles import Cycle
 from twin.errors import TwinInputError
 from twin.gears import Prescribed
-from twin.lab.measured import STANDSTILL_NOISE_KPH, MeasuredRun, builtin_cycle_gears
+from twin.lab.measured import STANDSTILL_NOISE_KPH, WHEEL_FORCE_MIN_SPEED_MPS, MeasuredRun, builtin_cycle_gears
 from twin.runs import check_model, run_model
 from twin.units import J_TO_WH, KPH_TO_MPS, MPS_TO_KPH
 
-WHEEL_FORCE_MIN_SPEED_MPS = 1.0
 SAMPLE_QUANTITIES = ("battery_power_w", "battery_current_a", "wheel_force_n")
 
 
