@@ -395,7 +395,7 @@ def test_generator_script_reproduces_the_shipped_map_from_params(tmp_path, capsy
 def test_base_speed_is_checked_against_the_envelope_corner() -> None:
     """`motor.loss_model.base_speed_rad_s` is a rounded copy of peak_power_w / peak_torque_nm (25920 W /
     137.5 N m = 188.51 rad/s): `twin check` accepts the shipped 188.5 and names a base speed off the corner."""
-    from twin.checks import BASE_SPEED_REL_TOL, conflicts
+    from twin.lab.checks import BASE_SPEED_REL_TOL, conflicts
 
     p = load_vehicle()
     corner = p.motor.peak_power_w / p.motor.peak_torque_nm

@@ -292,7 +292,7 @@ LAYERS: dict[str, tuple[str, ...]] = {  # layer -> the modules (or packages, wit
     "shared": ("twin.components", "twin.powertrain", "twin.results", "twin.io", "twin.executor"),
     "models": ("twin.backward", "twin.forward"),
     "runs": ("twin.runs",),
-    "lab": ("twin.lab", "twin.checks"),
+    "lab": ("twin.lab",),
     "plots": ("twin.plots",),
     "studies": ("twin.studies",),
     "output": ("twin.render", "twin.report"),

@@ -181,7 +181,7 @@ ALLOWED_CONSTANTS: dict[tuple[str, str], str] = {
     ("twin.backward.battery_solver", "_CHUNK_SAMPLES"): "numerical: block size (docs/PERFORMANCE.md)",
     ("twin.backward.model", "SWEEP_BLOCK_SAMPLES"): "numerical: block size of the sweep (docs/PERFORMANCE.md)",
     ("twin.backward.trace_repair", "TABLE_STEP_MPS"): "numerical: speed step of the catch-up table",
-    ("twin.checks", "BASE_SPEED_REL_TOL"): "how far the rounded base speed may be from the envelope corner",
+    ("twin.lab.checks", "BASE_SPEED_REL_TOL"): "how far the rounded base speed may be from the envelope corner",
     ("twin.config", "SCHEMA_VERSION"): "version of the parameter-file schema",
     ("twin.config", "MAX_PARAMS_FILE_BYTES"): "input limit of a parameter file",
     ("twin.config", "MAX_INT_DIGITS"): "input limit of an integer in a parameter file",

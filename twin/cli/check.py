@@ -10,7 +10,7 @@ from twin.cli.common import add_vehicle_options, load_params_for
 
 def cmd_check(args: argparse.Namespace) -> int:
     """Print the derived figures (road load, PMR class, motor, gears, battery model) and the conflicts."""
-    from twin.checks import conflicts, derived_figures
+    from twin.lab.checks import conflicts, derived_figures
     from twin.io import to_json
 
     params = load_params_for(args)
