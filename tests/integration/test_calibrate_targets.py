@@ -59,7 +59,7 @@ def test_truth_recovery_from_scalar_targets(tmp_path, capsys) -> None:  # noqa: 
     from twin.backward import run_backward
     from twin.cycles import load_cycle
     from twin.powertrain import top_speed_mps
-    from twin.studies.steady import steady_point
+    from twin.runs import steady_point
     from twin.units import MPS_TO_KPH
 
     hidden = apply_overrides(load_vehicle(PARAMS), [f"{k}={v!r}" for k, v in TRUTH.items()])

@@ -14,7 +14,7 @@ from twin.backward import run_backward
 from twin.config import apply_overrides, load_vehicle
 from twin.cycles import load_cycle
 from twin.errors import TwinInputError
-from twin.studies.steady import constant_speed_cycle
+from twin.runs import constant_speed_cycle
 from twin.units import J_TO_WH, MPS_TO_KPH
 
 GOOD = {"kind": "saving_wh", "cycle": "nedc", "fr_from": 4.3, "fr_to": 3.54, "value": 10.0, "sigma": 5.0}
