@@ -25,9 +25,12 @@ _LAZY = {
 __all__ = ["__version__", "load_cycle", "load_vehicle", "run", "run_backward", "run_model", "sweep_backward"]
 
 
-#: old module paths kept for scripts (`twin.wltc.assigned_cycle(...)` after `import twin`)
+#: old module paths kept for scripts: `twin.wltc.assigned_cycle(...)` after `import twin`, and
+#: `from twin import measured` (the package's code imports the new paths; a structure test checks it)
 _MOVED = {
-    "wltc": "twin.lab.wltc",
+    **{name: f"twin.lab.{name}" for name in ("wltc", "metrics", "coastdown", "dyno_setting", "measured", "synthetic",
+                                            "validation", "calibration", "targets", "checks")},
+    "battery_solver": "twin.backward.battery_solver",
 }
 
 

@@ -13,6 +13,7 @@ to_json` an edge to `twin.io`. The implicit import of parent packages (`twin/__i
 from __future__ import annotations
 
 import ast
+import importlib
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -433,3 +434,42 @@ def test_every_named_parameter_has_a_flag() -> None:
     assert {"fps", "overrides", "final_ratios"} <= named  # the finder sees the library's parameters
     missing = sorted(named - set(FLAGS))
     assert not missing, f"parameters named in library errors without a flag in twin.cli.flags.FLAGS: {missing}"
+
+
+def old_paths_used(source: str, moved: set[str]) -> list[int]:
+    """Lines where code (not text) names a moved module by its old path: `import twin.X`, `from twin.X import`,
+    `from twin import X`, `twin.X.attr`."""
+    lines = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            if any(a.name.split(".")[:2] in (["twin", m] for m in moved) for a in node.names):
+                lines.add(node.lineno)
+        elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
+            parts = node.module.split(".")
+            if (parts[0] == "twin" and len(parts) > 1 and parts[1] in moved) or (
+                    node.module == "twin" and any(a.name in moved for a in node.names)):
+                lines.add(node.lineno)
+        elif (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id == "twin"
+              and node.attr in moved):
+            lines.add(node.lineno)
+    return sorted(lines)
+
+
+def test_old_path_finder() -> None:
+    src = ("import twin.wltc\nfrom twin.measured import x\nfrom twin import api, measured\ny = twin.wltc.f()\n"
+           "from twin.lab import measured\nimport twin.lab.wltc\n'twin.wltc in a string'\n")
+    assert old_paths_used(src, {"wltc", "measured"}) == [1, 2, 3, 4]
+
+
+def test_the_code_imports_moved_modules_by_their_new_path() -> None:
+    """`twin.wltc`, `from twin import measured`, ... still work for scripts (lazy aliases in twin/__init__), but
+    the package, its tests and benchmarks name the new homes (twin.lab.*, twin.backward.battery_solver)."""
+    import twin
+
+    assert getattr(twin, "measured") is importlib.import_module("twin.lab.measured")  # noqa: B009 - the alias works
+    moved = set(twin._MOVED)  # noqa: SLF001
+    bad = []
+    for folder in ("twin", "controllers", "tests", "benchmarks"):
+        for f in sorted((ROOT / folder).rglob("*.py")):
+            bad += [f"{f.relative_to(ROOT)}:{k}" for k in old_paths_used(f.read_text(encoding="utf-8"), moved)]
+    assert not bad, "old module paths (use twin.lab.* / twin.backward.battery_solver): " + ", ".join(bad)
