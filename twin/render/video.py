@@ -97,7 +97,7 @@ def check_settings(settings: VideoSettings, cameras: list[str] | None = None,
     if not (math.isfinite(settings.fps) and settings.fps > 0):
         raise TwinInputError(f"{param('fps')} must be a positive number, got {settings.fps:g}")
     if settings.speedup is not None and not (math.isfinite(settings.speedup) and settings.speedup > 0):
-        raise TwinInputError(f"{param('speedup')} must be a positive number (or None: auto), got {settings.speedup:g}")
+        raise TwinInputError(f"{param('speedup')} must be a positive number (or auto), got {settings.speedup:g}")
     for name, value in (("start_s", settings.start_s), ("end_s", settings.end_s)):
         if value is not None and not math.isfinite(value):
             raise TwinInputError(f"{param(name)} must be a finite number of seconds, got {value:g}")
