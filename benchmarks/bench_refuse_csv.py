@@ -4,7 +4,7 @@
 
 Writes two files of `--rows` data rows into a temporary folder: a realistic one (time, speed, voltage,
 current: refused by its size) and a minimal one of two short columns (under the size limit: refused by
-its line count). Each is read by `twin.measured.read_measured` in a fresh process; prints the wall time
+its line count). Each is read by `twin.lab.measured.read_measured` in a fresh process; prints the wall time
 of the refusal, the process's peak resident memory (ru_maxrss, imports included) and the Python
 allocations' peak during the call (tracemalloc). Target: under 2 s and under 200 MB.
 """
@@ -21,7 +21,7 @@ from pathlib import Path
 CHILD = r"""
 import json, resource, sys, time, tracemalloc
 from twin.errors import TwinInputError
-from twin.measured import read_measured
+from twin.lab.measured import read_measured
 tracemalloc.start()
 t0 = time.perf_counter()
 try:

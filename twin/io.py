@@ -27,7 +27,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from twin.errors import TwinInputError
+from twin.errors import TwinInputError, param
 
 
 def _jsonable(x: Any) -> Any:
@@ -178,10 +178,10 @@ def claim_output(path: str | os.PathLike[str] | None, *, flag: str, folder: bool
         if not folder and p.is_dir():
             raise TwinInputError(f"{flag} '{p}' is a folder, not a file")
         if not force:
-            raise TwinInputError(f"{flag} '{p}' exists (pass --force to replace it)")
+            raise TwinInputError(f"{flag} '{p}' exists (pass {param('force')} to replace it)")
         if folder and not _looks_like_output(p, known):
             raise TwinInputError(f"{flag} '{p}' is a folder that holds no results of the twin; "
-                                 "it is not replaced, even with --force (name a new folder)")
+                                 f"it is not replaced, even with {param('force')} (name a new folder)")
     try:
         p.parent.mkdir(parents=True, exist_ok=True)
         if not p.exists():  # try the name itself: too long, bad characters, read-only file system
@@ -280,7 +280,7 @@ def check_writable_file(path: str | os.PathLike[str], force: bool = True) -> Pat
     if p.exists() and p.is_dir():
         raise TwinInputError(f"output file '{p}' is a folder")
     if p.exists() and not force:
-        raise TwinInputError(f"output file '{p}' exists (pass --force to overwrite)")
+        raise TwinInputError(f"output file '{p}' exists (pass {param('force')} to overwrite)")
     parent = p.parent if str(p.parent) else Path(".")
     if not parent.is_dir():
         raise TwinInputError(f"output folder '{parent}' does not exist")
@@ -321,21 +321,23 @@ def save_figure(fig: Any, path: str | os.PathLike[str]) -> None:
 # ----------------------------------------------------------------------------------------------- run folders
 
 
-def write_run_dir(out_dir: str | os.PathLike[str], results: Sequence[Any], params: Any) -> list[Path]:
-    """Write timeseries CSV, summary JSON, effective parameters, plots and extra files of each result.
+def write_run_dir(out_dir: str | os.PathLike[str], results: Sequence[Any], params: Any,
+                  figures: Sequence[tuple[str, Callable[[Any, str], Any]]] = ()) -> list[Path]:
+    """Write timeseries CSV, summary JSON, effective parameters, figures and extra files of each result.
 
-    With one result the files go straight into `out_dir`; with several, into `out_dir/<model>/`.
+    With one result the files go straight into `out_dir`; with several, into `out_dir/<model>/`. This
+    module draws nothing: the figures are made by the callables the caller passes (`twin.plots.run_figures()`
+    for the run folder of `twin run`), each saved as PNG with `save_figure`.
 
     Args:
         out_dir: the run folder (created if missing).
         results: the `RunResult`s of `twin.api.run`.
         params: the parameters of the run, written when a result carries none of its own.
+        figures: (file name, make(series, title) -> matplotlib Figure) per figure.
 
     Returns:
         The folder of each result.
     """
-    from twin import plots
-
     out = Path(out_dir)
     written = []
     for res in results:
@@ -345,8 +347,7 @@ def write_run_dir(out_dir: str | os.PathLike[str], results: Sequence[Any], param
         write_text(d / "summary.json", to_json(res.summary) + "\n")
         write_params(d, res.params or params)
         title = f"{res.summary['model']} - {res.summary['cycle']} - final ratio {res.summary['final_ratio']:g}"
-        for name, make in (("speed.png", plots.speed_figure), ("power.png", plots.power_figure),
-                           ("soc.png", plots.soc_figure)):
+        for name, make in figures:
             save_figure(make(res.series, title), d / name)
         for name, writer in res.extras.get("files", {}).items():
             writer(d / name)
@@ -399,8 +400,8 @@ def find_trajectory(run_dir: str | os.PathLike[str]) -> Path:
     nested = run_dir / "forward" / "trajectory.npz"
     if nested.is_file():  # `twin run --model both --out DIR` puts each model in its own folder
         return nested
-    raise TwinInputError(f"'{run_dir}' has no trajectory.npz: save a run with `twin run SCENE --cycle NAME --out "
-                         f"{run_dir}` (forward model) first")
+    raise TwinInputError(f"'{run_dir}' has no trajectory.npz: save a forward run with its output folder there "
+                         f"(`twin run` with {param('out')} {run_dir}) first")
 
 
 TRAJECTORY_LOG_KEYS = ("time_s", "speed_ref_mps", "speed_mps", "gear", "motor_speed_rad_s", "motor_torque_nm",
@@ -499,8 +500,8 @@ def load_run_params(folder: str | os.PathLike[str]):  # noqa: ANN201 - twin.conf
     folder = Path(folder)
     path = folder / "params.yaml"
     if not path.is_file():
-        raise TwinInputError(f"'{folder}' has no params.yaml (the parameters of the run); it is written by "
-                             "`twin run ... --out`")
+        raise TwinInputError(f"'{folder}' has no params.yaml (the parameters of the run); a run folder gets it "
+                             f"from `twin run` with {param('out')}")
     raw = read_yaml(path)
     params = params_from_mapping(raw, base_dir=folder.resolve())
     if not params.motor_map_path.is_file():
@@ -516,7 +517,7 @@ def resolve_scene(recorded: str | None, folder: str | os.PathLike[str]) -> Path:
     """
     folder = Path(folder)
     if not recorded:
-        raise TwinInputError(f"'{folder}/summary.json' records no scene; pass --scene")
+        raise TwinInputError(f"'{folder}/summary.json' records no scene; pass {param('scene')}")
     from twin.resources import scene_path
 
     cand = Path(recorded)
@@ -527,4 +528,4 @@ def resolve_scene(recorded: str | None, folder: str | os.PathLike[str]) -> Path:
         return scene_path(recorded)  # the working folder, then the shipped scenes (by name or relative path)
     except TwinInputError:
         pass
-    raise TwinInputError(f"scene '{recorded}' recorded in '{folder}/summary.json' was not found; pass --scene")
+    raise TwinInputError(f"scene '{recorded}' recorded in '{folder}/summary.json' was not found; pass {param('scene')}")

@@ -84,3 +84,7 @@ def soc_figure(series: dict[str, np.ndarray], title: str = ""):  # noqa: ANN201
     ax2.grid(alpha=0.3)
     return fig
 
+
+def run_figures() -> tuple[tuple[str, Any], ...]:
+    """The figures of a run folder (`twin.io.write_run_dir(..., figures=run_figures())`): file name, maker."""
+    return (("speed.png", speed_figure), ("power.png", power_figure), ("soc.png", soc_figure))

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from twin.config import VehicleParams
-from twin.metrics import GTR15_IWR_HIGH_PCT, GTR15_IWR_LOW_PCT, GTR15_RMSSE_LIMITS_KMH
+from twin.lab.metrics import GTR15_IWR_HIGH_PCT, GTR15_IWR_LOW_PCT, GTR15_RMSSE_LIMITS_KMH
 from twin.units import MPS_TO_KPH
 
 

@@ -104,7 +104,7 @@ def test_plots_show_the_fit(hidden_runs, capsys, tmp_path):
 def test_an_interrupt_while_the_plots_are_drawn_leaves_neither_output(hidden_runs, capsys, tmp_path, monkeypatch):
     """Ctrl-C (or SIGTERM, which unwinds the same way) while --plots is drawn: exit 130 and neither the fit file
     nor the plots folder exists; the fit file used to be in place already (issue 23)."""
-    from twin import calibration
+    from twin.lab import calibration
 
     def interrupted(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
         raise KeyboardInterrupt
@@ -153,7 +153,7 @@ def forward_hidden_run(tmp_path_factory):
     the default DAQ noise: data the backward model does not reproduce exactly (the forward driver's
     transients), as a real run."""
     from twin.forward import run_forward
-    from twin.synthetic import measured_frame, write_measured_csv
+    from twin.lab.synthetic import measured_frame, write_measured_csv
 
     hidden = apply_overrides(load_vehicle(PARAMS), [f"{k}={v!r}" for k, v in TRUTH.items()])
     nedc = load_cycle("nedc")
@@ -166,7 +166,7 @@ def forward_hidden_run(tmp_path_factory):
 def test_check_forward_revalidates_start_and_fit(forward_hidden_run, capsys, tmp_path):
     """--check forward: the forward figures are those of `twin validate --model forward` on the start and
     the fitted set; the verdict follows the stated tolerance."""
-    from twin.calibration import FORWARD_CHECK_TOLERANCE_PCT
+    from twin.lab.calibration import FORWARD_CHECK_TOLERANCE_PCT
 
     out = tmp_path / "fitted.yaml"
     code = main(["calibrate", forward_hidden_run, "--fit", CHECK_KEYS, "--check", "forward", "--scene", SCENE,

@@ -59,7 +59,7 @@ def test_truth_recovery_from_scalar_targets(tmp_path, capsys) -> None:  # noqa: 
     from twin.backward import run_backward
     from twin.cycles import load_cycle
     from twin.powertrain import top_speed_mps
-    from twin.studies.steady import steady_point
+    from twin.runs import steady_point
     from twin.units import MPS_TO_KPH
 
     hidden = apply_overrides(load_vehicle(PARAMS), [f"{k}={v!r}" for k, v in TRUTH.items()])
@@ -99,7 +99,7 @@ def _header_keys(text: str) -> set[str]:
 
 
 def test_the_study_fit_loads_says_where_it_came_from_and_keeps_the_table_1_van_elsewhere(van_params) -> None:  # noqa: ANN001
-    from twin import targets as tg
+    from twin.lab import targets as tg
     from twin.studies.report import changed_keys, fitted_by
 
     fit = load_vehicle(STUDY_FIT)

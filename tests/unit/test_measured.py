@@ -9,7 +9,7 @@ import pytest
 
 from twin.cli import main
 from twin.errors import TwinInputError
-from twin.measured import read_measured
+from twin.lab.measured import read_measured
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "models" / "van" / "examples" / "measured_nedc.csv"
@@ -164,7 +164,7 @@ def test_a_measured_csv_too_large_is_refused_before_it_is_parsed(tmp_path, capsy
     """Size, then line count, before any parsing (issue 23): one line through `twin validate`, exit 2, nothing
     written. The line count is the real limit (500 000 samples + 10 000 other lines); the byte limit is
     lowered here so that the test writes a small file."""
-    from twin import measured
+    from twin.lab import measured
     from twin.limits import MAX_CSV_EXTRA_LINES, MAX_CYCLE_ROWS
 
     many = tmp_path / "many.csv"

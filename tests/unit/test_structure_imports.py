@@ -15,6 +15,7 @@ to_json` an edge to `twin.io`. The implicit import of parent packages (`twin/__i
 from __future__ import annotations
 
 import ast
+import importlib
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -350,3 +351,198 @@ def test_the_forward_step_loop_is_short() -> None:
         f = funcs[name]
         length = f.end_lineno - f.lineno + 1
         assert length < STEP_LOOP_MAX_LINES, f"{name} has {length} lines (limit {STEP_LOOP_MAX_LINES})"
+
+
+# ----------------------------------------------------------------------------------------------- the layers
+# docs/ARCHITECTURE.md draws these layers; each may import the layers listed for it (and itself), nothing
+# above. The package `twin` itself is base: it imports nothing when loaded (its names are lazy), so any module
+# may read `twin.__version__`. The models may import one module of the lab, `twin.lab.metrics` (the drive-quality indices of the
+# trace they log), which imports the base layer only.
+
+LAYERS: dict[str, tuple[str, ...]] = {  # layer -> the modules (or packages, with every submodule) in it
+    "base": ("twin", "twin.errors", "twin.units", "twin.limits", "twin.names", "twin.resources", "twin.progress"),
+    "data": ("twin.config", "twin.cycles", "twin.gears"),
+    "physics": ("twin.physics", "controllers"),
+    "shared": ("twin.components", "twin.powertrain", "twin.results", "twin.io", "twin.executor"),
+    "models": ("twin.backward", "twin.forward"),
+    "runs": ("twin.runs",),
+    "lab": ("twin.lab",),
+    "plots": ("twin.plots",),
+    "studies": ("twin.studies",),
+    "output": ("twin.render", "twin.report"),
+    "front": ("twin.__main__", "twin.api", "twin.cli"),
+}
+MAY_IMPORT: dict[str, set[str]] = {
+    "base": {"base"},
+    "data": {"base", "data"},
+    "physics": {"base", "data", "physics"},
+    "shared": {"base", "data", "physics", "shared"},
+    "models": {"base", "data", "physics", "shared", "models"},
+    "runs": {"base", "data", "shared", "models", "runs"},
+    "lab": {"base", "data", "physics", "shared", "models", "runs", "lab"},
+    "plots": {"base", "plots"},
+    "studies": {"base", "data", "physics", "shared", "models", "runs", "lab", "plots", "studies"},
+    "output": {"base", "data", "physics", "shared", "models", "lab", "plots", "output"},
+    "front": set(LAYERS),
+}
+LEAF_OF_THE_LAB = "twin.lab.metrics"  # the results, the models and the video overlay may import it; it imports base only
+
+
+def layer_of(module: str) -> str:
+    """The layer of a module: the layer naming the longest prefix of its dotted name (the root package
+    `twin` names itself only, so that a new top-level module must be placed in a layer)."""
+    best, length = None, -1
+    for layer, prefixes in LAYERS.items():
+        for p in prefixes:
+            below = module.startswith(p + ".") and p not in PACKAGES[:1]
+            if (module == p or below) and len(p) > length:
+                best, length = layer, len(p)
+    if best is None:
+        raise AssertionError(f"{module} is in no layer of LAYERS (add it, and to docs/ARCHITECTURE.md)")
+    return best
+
+
+def layer_violations(graph: dict[str, set[str]]) -> list[str]:
+    bad = []
+    for m, deps in sorted(graph.items()):
+        lm = layer_of(m)
+        for d in sorted(deps):
+            ld = layer_of(d)
+            if ld in MAY_IMPORT[lm]:
+                continue
+            if d == LEAF_OF_THE_LAB and lm in ("shared", "models", "output"):
+                continue
+            bad.append(f"{m} ({lm}) imports {d} ({ld})")
+    return bad
+
+
+def test_layer_rules_catch_an_upward_import() -> None:
+    graph = {"twin.io": {"twin.plots"}, "twin.physics.motor": {"twin.config"}, "twin.forward.model": {
+        "twin.lab.metrics", "twin.lab.validation"}, "twin.lab.metrics": {"twin.units"}}
+    assert layer_violations(graph) == ["twin.forward.model (models) imports twin.lab.validation (lab)",
+                                       "twin.io (shared) imports twin.plots (plots)"]
+
+
+def test_every_module_is_in_a_layer() -> None:
+    for m in MODULES:
+        layer_of(m)
+
+
+def test_each_layer_imports_only_what_it_may() -> None:
+    bad = layer_violations(import_graph())
+    assert not bad, "imports against docs/ARCHITECTURE.md: " + "; ".join(bad)
+
+
+def test_the_lab_leaf_imports_the_base_only() -> None:
+    deps = import_graph()[LEAF_OF_THE_LAB]
+    assert deps and all(layer_of(d) == "base" for d in deps), deps
+
+
+def test_the_architecture_doc_names_every_layer() -> None:
+    text = (ROOT / "docs" / "ARCHITECTURE.md").read_text(encoding="utf-8")
+    for layer, prefixes in LAYERS.items():
+        assert f"**{layer}**" in text, f"docs/ARCHITECTURE.md does not describe the layer {layer}"
+        for p in prefixes:
+            assert f"`{p}`" in text, f"docs/ARCHITECTURE.md does not name {p} (layer {layer})"
+
+
+def test_importing_twin_loads_nothing_heavy() -> None:
+    """`import twin` resolves its names lazily: no numpy, no submodule of twin, until one is used."""
+    import subprocess
+    import sys
+
+    code = ("import sys, twin; print(sorted(m for m in sys.modules if m.startswith(('numpy', 'mujoco', 'twin.'))));"
+            "twin.load_vehicle; print('twin.config' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT,
+                         timeout=120).stdout.split("\n")
+    assert out[0] == "[]" and out[1] == "True", out
+
+
+# ----------------------------------------------------------------------------------------------- error texts
+
+_FLAG = __import__("re").compile(r"(?<![\w-])--[a-z]")
+
+
+def _strings(node: ast.AST) -> Iterator[str]:
+    for n in ast.walk(node):
+        if isinstance(n, ast.Constant) and isinstance(n.value, str):
+            yield n.value
+
+
+def flag_texts_in_raises(source: str) -> list[int]:
+    """Line numbers of `raise` statements whose message text holds a command-line flag (`--name`)."""
+    return sorted({node.lineno for node in ast.walk(ast.parse(source))
+                   if isinstance(node, ast.Raise) and node.exc is not None
+                   and any(_FLAG.search(s) for s in _strings(node.exc))})
+
+
+def named_parameters(source: str) -> set[str]:
+    """The literal names passed to `param(...)` (twin.errors) in a source."""
+    return {n.args[0].value for n in ast.walk(ast.parse(source))
+            if isinstance(n, ast.Call) and isinstance(n.func, ast.Name) and n.func.id == "param" and n.args
+            and isinstance(n.args[0], ast.Constant) and isinstance(n.args[0].value, str)}
+
+
+def test_flag_text_finder() -> None:
+    src = ('raise E(f"--fps must be > 0, got {x}")\nraise E("a - b -- c")\nraise E(f"{param(\'fps\')} bad")\n'
+           'x = "--fps"\nraise E("the run " f"needs --model forward")\n')
+    assert flag_texts_in_raises(src) == [1, 5]
+    assert named_parameters(src) == {"fps"}
+
+
+_LIBRARY_FILES = sorted(p for m, p in MODULES.items() if not (m == "twin.cli" or m.startswith("twin.cli.")))
+
+
+@pytest.mark.parametrize("path", [p.relative_to(ROOT).as_posix() for p in _LIBRARY_FILES])
+def test_no_cli_flag_in_a_library_raise(path: str) -> None:
+    """The library names parameters (`twin.errors.param`); the CLI writes them as flags (`twin.cli.flags`)."""
+    lines = flag_texts_in_raises((ROOT / path).read_text(encoding="utf-8"))
+    assert not lines, f"{path}: a raise names a command-line flag on line(s) {lines}; use twin.errors.param"
+
+
+def test_every_named_parameter_has_a_flag() -> None:
+    from twin.cli.flags import FLAGS
+
+    named = set().union(*(named_parameters(p.read_text(encoding="utf-8")) for p in _LIBRARY_FILES))
+    assert {"fps", "overrides", "final_ratios"} <= named  # the finder sees the library's parameters
+    missing = sorted(named - set(FLAGS))
+    assert not missing, f"parameters named in library errors without a flag in twin.cli.flags.FLAGS: {missing}"
+
+
+def old_paths_used(source: str, moved: set[str]) -> list[int]:
+    """Lines where code (not text) names a moved module by its old path: `import twin.X`, `from twin.X import`,
+    `from twin import X`, `twin.X.attr`."""
+    lines = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            if any(a.name.split(".")[:2] in (["twin", m] for m in moved) for a in node.names):
+                lines.add(node.lineno)
+        elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
+            parts = node.module.split(".")
+            if (parts[0] == "twin" and len(parts) > 1 and parts[1] in moved) or (
+                    node.module == "twin" and any(a.name in moved for a in node.names)):
+                lines.add(node.lineno)
+        elif (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id == "twin"
+              and node.attr in moved):
+            lines.add(node.lineno)
+    return sorted(lines)
+
+
+def test_old_path_finder() -> None:
+    src = ("import twin.wltc\nfrom twin.measured import x\nfrom twin import api, measured\ny = twin.wltc.f()\n"
+           "from twin.lab import measured\nimport twin.lab.wltc\n'twin.wltc in a string'\n")
+    assert old_paths_used(src, {"wltc", "measured"}) == [1, 2, 3, 4]
+
+
+def test_the_code_imports_moved_modules_by_their_new_path() -> None:
+    """`twin.wltc`, `from twin import measured`, ... still work for scripts (lazy aliases in twin/__init__), but
+    the package, its tests and benchmarks name the new homes (twin.lab.*, twin.backward.battery_solver)."""
+    import twin
+
+    assert getattr(twin, "measured") is importlib.import_module("twin.lab.measured")  # noqa: B009 - the alias works
+    moved = set(twin._MOVED)  # noqa: SLF001
+    bad = []
+    for folder in ("twin", "controllers", "tests", "benchmarks"):
+        for f in sorted((ROOT / folder).rglob("*.py")):
+            bad += [f"{f.relative_to(ROOT)}:{k}" for k in old_paths_used(f.read_text(encoding="utf-8"), moved)]
+    assert not bad, "old module paths (use twin.lab.* / twin.backward.battery_solver): " + ", ".join(bad)

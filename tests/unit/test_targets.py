@@ -1,4 +1,4 @@
-"""Scalar targets (twin.targets): a bad targets file is one line; each kind's model value against an
+"""Scalar targets (twin.lab.targets): a bad targets file is one line; each kind's model value against an
 independent calculation; the residual of one-sided targets; the study's targets cover every figure."""
 
 from __future__ import annotations
@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 import yaml
 
-from twin import targets as tg
+from twin.lab import targets as tg
 from twin.backward import run_backward
 from twin.config import apply_overrides, load_vehicle
 from twin.cycles import load_cycle
 from twin.errors import TwinInputError
-from twin.studies.steady import constant_speed_cycle
+from twin.runs import constant_speed_cycle
 from twin.units import J_TO_WH, MPS_TO_KPH
 
 GOOD = {"kind": "saving_wh", "cycle": "nedc", "fr_from": 4.3, "fr_to": 3.54, "value": 10.0, "sigma": 5.0}

@@ -59,4 +59,4 @@ def test_cycles_and_measured_runs_read_with_it() -> None:
     from tests.unit.test_structure_imports import import_graph
 
     graph = import_graph()
-    assert "twin.cycles.unit_csv" in graph["twin.measured"] and "twin.cycles.unit_csv" in graph["twin.cycles.traces"]
+    assert "twin.cycles.unit_csv" in graph["twin.lab.measured"] and "twin.cycles.unit_csv" in graph["twin.cycles.traces"]

@@ -1,5 +1,5 @@
 """The one reader of unit-header CSV files: cycle traces (`twin.cycles.traces`) and measured runs
-(`twin.measured`) both read their files with it.
+(`twin.lab.measured`) both read their files with it.
 
 The format both share: one header row whose names carry their units (case-insensitive, a UTF-8 byte-order
 mark and blanks around a name ignored), then one row per sample; blank lines and lines whose first cell

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from twin.config import VehicleParams
-from twin.errors import TwinInputError
+from twin.errors import TwinInputError, param
 
 LOSS_MODEL = "loss-model"
 """Name of the twin's own map: the induction loss model of twin/physics/motor.py (models/van/motor_map.csv)."""
@@ -58,16 +58,16 @@ def parse_maps(text: str) -> list[str]:
     known = shipped_maps()
     items = [s.strip() for s in str(text).split(",")]
     if not any(items) or any(not s for s in items):
-        raise TwinInputError(f"--maps expects 'all' or a comma list of map names ({', '.join(known)}), got {text!r}")
+        raise TwinInputError(f"{param('maps')} expects 'all' or a comma list of map names ({', '.join(known)}), got {text!r}")
     if items == [ALL]:
         return list(known)
     for n in items:
         if n not in known:
-            raise TwinInputError(f"--maps: unknown map {n!r}; shipped maps: {', '.join(known)} (or 'all'); another "
-                                 "file: --set motor.map_file=PATH")
+            raise TwinInputError(f"{param('maps')}: unknown map {n!r}; shipped maps: {', '.join(known)} (or 'all'); "
+                                 f"another file: {param('overrides')} motor.map_file=PATH")
     if len(set(items)) != len(items):
         dup = next(n for n in items if items.count(n) > 1)
-        raise TwinInputError(f"--maps: map {dup!r} is given twice")
+        raise TwinInputError(f"{param('maps')}: map {dup!r} is given twice")
     return items
 
 

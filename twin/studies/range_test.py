@@ -34,7 +34,7 @@ import numpy as np
 
 from twin.config import VehicleParams, apply_overrides
 from twin.cycles import Cycle
-from twin.errors import TwinInputError
+from twin.errors import TwinInputError, param
 from twin.gears import GearStrategy, resolve_strategy
 from twin.results import PACK_SOC_TOL, pack_end_flags
 from twin.studies import DEFAULT_SCENE, check_model, new_figure, rows_to_csv, run_model
@@ -64,7 +64,7 @@ def run_range(params: VehicleParams, cycle: Cycle, model: str = "backward",
     """
     check_model(model)
     if max_repetitions < 1:
-        raise TwinInputError(f"--max-repetitions must be at least 1, got {max_repetitions}")
+        raise TwinInputError(f"{param('max_repetitions')} must be at least 1, got {max_repetitions}")
     if cycle.distance_m <= 0.0:
         raise TwinInputError(f"cycle '{cycle.name}' covers no distance: no range can be measured")
     b = params.battery
@@ -76,7 +76,7 @@ def run_range(params: VehicleParams, cycle: Cycle, model: str = "backward",
     gear_strategy = resolve_strategy(params, cycle, gear_strategy)  # parsed once for every repetition
     for n in range(1, int(max_repetitions) + 1):
         p = params if n == 1 else apply_overrides(params, [f"battery.soc_initial={soc!r}"])
-        res = run_model(model, p, cycle, gear_strategy, scene)
+        res = run_model(model, p, cycle, gear_strategy, scene, pack_end="keep")
         s, se = res.summary, res.series
         strategy = s.get("gear_strategy", strategy)
         dt = se["dt_s"]

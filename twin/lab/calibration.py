@@ -3,7 +3,7 @@
 The backward model (fast) is driven along each run's measured speed exactly as `twin validate` does;
 the residuals are model minus test on the measured samples, per channel scaled by a fixed typical error
 (battery power 100 W, current 1 A, wheel force 20 N) so that the channels weigh alike; dropouts are left
-out. Extra residual blocks (`extra`: e.g. `twin.targets.TargetResiduals`, scalar targets in standard
+out. Extra residual blocks (`extra`: e.g. `twin.lab.targets.TargetResiduals`, scalar targets in standard
 deviations) join them: each block has a `base` parameter set, the fitted keys are applied to it and its
 `residuals(params)` are appended. `scipy.optimize.least_squares` (trust-region reflective, `soft_l1`
 loss) fits the chosen dotted keys of the parameter file, jointly over every run (each run keeps its own
@@ -26,8 +26,8 @@ from typing import Any, Protocol
 import numpy as np
 
 from twin.config import VehicleParams, apply_overrides, to_dict
-from twin.errors import TwinInputError
-from twin.measured import MeasuredRun
+from twin.errors import TwinInputError, param
+from twin.lab.measured import MeasuredRun
 
 RESIDUAL_SCALES = {"battery_power_w": 100.0, "battery_current_a": 1.0, "wheel_force_n": 20.0}
 """Typical measurement error per channel: the residuals are divided by it."""
@@ -51,22 +51,22 @@ def get_dotted(params: VehicleParams, key: str) -> float:
     node: Any = to_dict(params)
     for part in key.split("."):
         if not isinstance(node, dict) or part not in node:
-            raise TwinInputError(f"--fit: unknown parameter key {key!r}")
+            raise TwinInputError(f"{param('keys')}: unknown parameter key {key!r}")
         node = node[part]
     if node is None and key.startswith("road_load."):  # derived from the vehicle data: start from that value
         from twin.physics.road_load import road_load_coefficients
 
         node = getattr(road_load_coefficients(params), key.split(".", 1)[1])
     if isinstance(node, dict):
-        raise TwinInputError(f"--fit: {key!r} is a section of the parameter file, not a number; name one of its "
+        raise TwinInputError(f"{param('keys')}: {key!r} is a section of the parameter file, not a number; name one of its "
                              f"keys ({', '.join(f'{key}.{k}' for k in node)})")
     if isinstance(node, list):
-        raise TwinInputError(f"--fit: parameter {key!r} is a list ({len(node)} values), not one number")
+        raise TwinInputError(f"{param('keys')}: parameter {key!r} is a list ({len(node)} values), not one number")
     if isinstance(node, int) and not isinstance(node, bool):
-        raise TwinInputError(f"--fit: parameter {key!r} is a whole number (a count or a version), which least squares "
+        raise TwinInputError(f"{param('keys')}: parameter {key!r} is a whole number (a count or a version), which least squares "
                              f"cannot fit")
     if not isinstance(node, float) or not math.isfinite(node):
-        raise TwinInputError(f"--fit: parameter {key!r} is not a number (it is {node!r})")
+        raise TwinInputError(f"{param('keys')}: parameter {key!r} is not a number (it is {node!r})")
     return float(node)
 
 
@@ -88,17 +88,17 @@ def parse_bounds(texts: list[str], keys: list[str]) -> dict[str, tuple[float, fl
         key, sep, rng = text.partition("=")
         lo_s, sep2, hi_s = rng.partition(":")
         if not sep or not sep2:
-            raise TwinInputError(f"--bounds expects KEY=LO:HI, got {text!r}")
+            raise TwinInputError(f"{param('bounds')} expects KEY=LO:HI, got {text!r}")
         if key not in keys:
-            raise TwinInputError(f"--bounds: {key!r} is not one of the fitted keys ({', '.join(keys)})")
+            raise TwinInputError(f"{param('bounds')}: {key!r} is not one of the fitted keys ({', '.join(keys)})")
         if key in out:
-            raise TwinInputError(f"--bounds: {key!r} is given twice")
+            raise TwinInputError(f"{param('bounds')}: {key!r} is given twice")
         try:
             lo, hi = float(lo_s), float(hi_s)
         except ValueError:
-            raise TwinInputError(f"--bounds {text!r}: LO and HI must be numbers") from None
+            raise TwinInputError(f"{param('bounds')} {text!r}: LO and HI must be numbers") from None
         if not (math.isfinite(lo) and math.isfinite(hi)) or lo >= hi:
-            raise TwinInputError(f"--bounds {text!r}: needs LO < HI")
+            raise TwinInputError(f"{param('bounds')} {text!r}: needs LO < HI")
         out[key] = (lo, hi)
     return out
 
@@ -108,15 +108,15 @@ def _check_bounds(base: VehicleParams, keys: list[str], lo: np.ndarray, hi: np.n
     """Both ends of every bound, and the four corners of every pair of bounds, give a valid parameter set
     with `base` (enough for the file's range and ordering rules, which are each on one or two keys)."""
     def where(k: str) -> str:
-        return f"--bounds for {k}" if k in given else f"the default bounds of {k} (start +/- 50 %)"
+        return f"{param('bounds')} for {k}" if k in given else f"the default bounds of {k} (start +/- 50 %)"
 
     for j, k in enumerate(keys):
         for edge in (lo[j], hi[j]):
             try:
                 apply_overrides(base, [f"{k}={float(edge)!r}"])
             except TwinInputError as exc:
-                hint = "" if k in given else f"; give --bounds {k}=LO:HI"
-                raise TwinInputError(f"{where(k)}: {edge:g} is not a valid value{run} ({exc}){hint}") from None
+                hint = "" if k in given else f"; give {param('bounds')} {k}=LO:HI"
+                raise TwinInputError(f"{where(k)}: {edge:g} is not a valid value{run} ({exc.template}){hint}") from None
     for a in range(len(keys)):
         for b in range(a + 1, len(keys)):
             for xa in (lo[a], hi[a]):
@@ -147,7 +147,7 @@ class _Problem:
 
     def __init__(self, runs: list[MeasuredRun], bases: list[VehicleParams], keys: list[str], smooth_s: float,
                  step_s: float, extra: Sequence[ResidualBlock] = ()) -> None:
-        from twin.validation import driven_cycle, gear_strategy_for, test_channels
+        from twin.lab.validation import driven_cycle, gear_strategy_for, test_channels
 
         self.runs, self.bases, self.keys = runs, bases, keys
         self.extra = list(extra)
@@ -193,12 +193,12 @@ class _Problem:
         return run_backward(self.params_at(i, x), self.cycles[i], self.strategies[i], repair=False)
 
     def figures(self, x: np.ndarray) -> list[dict[str, Any]]:
-        from twin.validation import compare
+        from twin.lab.validation import compare
 
         return [compare(run, self.result_at(i, x)) for i, run in enumerate(self.runs)]
 
     def _model_samples(self, i: int, res: Any) -> dict[str, np.ndarray]:
-        from twin.validation import model_at_samples, result_index
+        from twin.lab.validation import model_at_samples, result_index
 
         t_model = np.asarray(res.series["time_s"], dtype=float)
         cached = self._index[i]
@@ -221,16 +221,20 @@ class _Problem:
 
 
 def calibrate(runs: list[MeasuredRun], bases: list[VehicleParams], keys: list[str],
-              bounds: dict[str, tuple[float, float]] | None = None, smooth_s: float = 1.0, step_s: float = 1.0,
+              bounds: dict[str, tuple[float, float]] | None = None, smooth_s: float | None = None, step_s: float = 1.0,
               loss: str = "soft_l1", extra: Sequence[ResidualBlock] = ()) -> dict[str, Any]:
     """Fit `keys` to the runs and the `extra` residual blocks; returns start and fitted values, standard
     errors, correlations, warnings."""
     from scipy.optimize import least_squares
 
+    if smooth_s is None:  # validation's smoothing of the measured speed for the backward model
+        from twin.lab.validation import DEFAULT_SMOOTH_S
+
+        smooth_s = DEFAULT_SMOOTH_S["backward"]
     if not keys:
-        raise TwinInputError("--fit: name at least one parameter key")
+        raise TwinInputError(f"{param('keys')}: name at least one parameter key")
     if len(set(keys)) != len(keys):
-        raise TwinInputError("--fit: a key is named twice")
+        raise TwinInputError(f"{param('keys')}: a key is named twice")
     if not runs and not extra:
         raise TwinInputError("calibrate: nothing to fit to (no measured run, no targets)")
     ref = bases[0] if bases else extra[0].base
@@ -254,7 +258,7 @@ def calibrate(runs: list[MeasuredRun], bases: list[VehicleParams], keys: list[st
                             x_scale=np.abs(x_start) + 1e-3, diff_step=1e-4, xtol=1e-10, ftol=1e-10, gtol=1e-10,
                             max_nfev=200)
     except TwinInputError as exc:  # a combination of values within the bounds that is no valid van
-        raise TwinInputError(f"--fit: the fit reached a parameter set that is not valid ({exc}); narrow --bounds"
+        raise TwinInputError(f"{param('keys')}: the fit reached a parameter set that is not valid ({exc.template}); narrow {param('bounds')}"
                              ) from None
     m, n = sol.fun.size, len(keys)
     jac = sol.jac
@@ -337,13 +341,13 @@ def forward_check(prob: _Problem, x_start: np.ndarray, x_fit: np.ndarray, backwa
                   ) -> dict[str, Any]:
     """The start and fitted sets on the forward model, run by run, against the backward figures.
 
-    Each run is validated as `twin validate --model forward` does it (`twin.validation.validate_run`:
+    Each run is validated as `twin validate --model forward` does it (`twin.lab.validation.validate_run`:
     the run's gears, the forward model's own speed averaging, no look-ahead). A run confirms the fit when
     the forward model with the fitted set misses its net battery energy by at most `tolerance_pct` and
     by no more than with the start set (`WORSE_SLACK_PCT`); the check confirms it when every run that logs
     battery power does (None: no run does), and contradicts it otherwise.
     """
-    from twin.validation import validate_run
+    from twin.lab.validation import validate_run
 
     rows = []
     for i, run in enumerate(prob.runs):
@@ -370,14 +374,14 @@ def forward_check(prob: _Problem, x_start: np.ndarray, x_fit: np.ndarray, backwa
 
 def before_after_figure(name: str, before: dict[str, Any], after: dict[str, Any]):  # noqa: ANN201 - Figure
     """One run, before and after the fit: battery power (test, model at the start, model fitted) over time
-    and its residual (model - test) before and after. `before`/`after` are `twin.validation.compare`
+    and its residual (model - test) before and after. `before`/`after` are `twin.lab.validation.compare`
     results of the same run (their `series`)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from twin.validation import SAMPLE_LABELS
+    from twin.lab.validation import SAMPLE_LABELS
 
     s0, s1 = before["series"], after["series"]
     t = s0["time_s"]
@@ -409,7 +413,7 @@ def before_after_figure(name: str, before: dict[str, Any], after: dict[str, Any]
 
 def targets_figure(rows: list[dict[str, Any]], residual_before: list[float]):  # noqa: ANN201
     """The scalar targets' residuals in standard deviations, before and after the fit (bars), with the
-    1- and 2-sigma lines; `rows` from `twin.targets.table`."""
+    1- and 2-sigma lines; `rows` from `twin.lab.targets.table`."""
     import matplotlib
 
     matplotlib.use("Agg")
