@@ -26,7 +26,7 @@ import sys
 
 from twin import __version__
 from twin.cli import check, compare, cycles, render, run, studies
-from twin.cli import calibrate, coastdown, dyno_setting, validate
+from twin.cli import calibrate, coastdown, dyno_setting, export, validate, view
 from twin.cli.common import (  # the exit statuses live with the helpers every command imports
     EXIT_ENDED_EARLY, EXIT_INPUT, EXIT_OK, EXIT_PIPE, EXIT_SIGINT, EXIT_SIGTERM, EXIT_SIMULATION, EXIT_SYSTEM,
     TwinParser)
@@ -57,6 +57,8 @@ def build_parser() -> argparse.ArgumentParser:
     coastdown.register(sub)
     calibrate.register(sub)
     dyno_setting.register(sub)
+    view.register(sub)
+    export.register(sub)
     return parser
 
 
