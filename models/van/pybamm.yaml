@@ -12,3 +12,8 @@ cells_in_series: 32              # S: the pack's open-circuit voltage at full ch
 ambient_temperature_c: 25.0      # S: the ambient of PyBaMM's Chen2020 set (298.15 K); the WLTP type 1 test runs at
                                  #    23 degC nominal (GTR 15), 2 K below: within that test's tolerance band
 thermal: lumped                  # PyBaMM thermal option: one cell temperature, heat to the ambient
+initial_soc: 0.95                # S: the cell's SOC at the start ('run': the run's own). The van starts full
+                                 #    (battery.soc_initial 1.0) and the twin's pack takes regeneration up to
+                                 #    battery.max_voltage_v = 140 V (4.375 V a cell); a Chen2020 cell at 100 % SOC
+                                 #    reaches its 4.2 V upper cut-off at WLTC-1's first braking (24.7 s) and PyBaMM
+                                 #    stops there. At 95 % every WLTC-1 pulse stays below 4.2 V (highest 4.147 V).

@@ -43,7 +43,8 @@ def cmd_pybamm(args: argparse.Namespace) -> int:
         raise TwinInputError("PyBaMM is not installed: pip install -e '.[battery]' (the optional extra)")
     out = check_outputs(args.out, CELL_FILES, args.force)
     profile, series = xp.export_run(args.run_dir, pack, args.dt)
-    cell = xp.run_cell_model(profile, pack, model=model, parameter_set=args.parameter_set)
+    cell = xp.run_cell_model(profile, pack, model=model, parameter_set=args.parameter_set,
+                             initial_soc=_initial_soc(args.initial_soc, profile))
     table = xp.comparison_table(cell, series, pack)
     f = cell.figures
     summary = {"profile": {k: v for k, v in profile.meta.items()}, "pybamm": f}
@@ -60,6 +61,8 @@ def cmd_pybamm(args: argparse.Namespace) -> int:
         q, e = f["charge_pack_ah"], f["energy_pack_terminal_wh"]
         print(f"PyBaMM {f['pybamm_version']} {f['model']} ({f['parameter_set']}, {f['cells_in_series']}s"
               f"{f['cells_in_parallel']}p) on {profile.meta.get('cycle', '?')}: {f['pybamm_time_s']:.1f} s")
+        soc = f["initial_soc"]
+        print(f"  initial SOC: twin {100 * soc['twin']:.1f} %, cell {100 * soc['cell']:.1f} %")
         print(f"  charge throughput, pack: twin {q['twin']:.4f} Ah, PyBaMM {q['pybamm']:.4f} Ah "
               f"({100 * q['rel_difference']:+.4f} %)")
         print(f"  energy at the terminals, pack: twin {e['twin']:.1f} Wh, PyBaMM {e['pybamm']:.1f} Wh "
@@ -69,6 +72,21 @@ def cmd_pybamm(args: argparse.Namespace) -> int:
               f"{v['min']:.3f}..{v['max']:.3f} V (limits {v['limits'][0]:g}..{v['limits'][1]:g} V)")
         print(f"results written to {out.path}/")
     return 0
+
+
+def _initial_soc(text: str | None, profile: Any) -> float | None:
+    """--initial-soc: None (the pack file's), 'run' (the run's own) or a number in (0, 1]."""
+    from twin.export.pybamm import check_soc
+
+    if text is None:
+        return None
+    if text == "run":
+        return float(profile.meta["initial_soc"])
+    try:
+        value = float(text)
+    except ValueError:
+        value = text
+    return check_soc(value, "--initial-soc")
 
 
 def _plot(table: dict[str, Any], f: dict[str, Any], meta: dict[str, Any]):  # noqa: ANN202 - Figure
@@ -143,6 +161,8 @@ def register(subparsers: Any) -> None:
     r.add_argument("--out", metavar="DIR", required=True, help="the folder to write")
     r.add_argument("--model", metavar="NAME", help="SPMe or DFN (default: the pack file's)")
     r.add_argument("--parameter-set", metavar="NAME", help="PyBaMM parameter set (default: the pack file's)")
+    r.add_argument("--initial-soc", metavar="SOC|run", help="the cell's SOC at the start, in (0, 1], or 'run' for the "
+                   "run's own (default: the pack file's, 0.95: a full Chen2020 cell stops PyBaMM at the first braking)")
     r.add_argument("--json", action="store_true", help="print the summary as JSON")
     r.set_defaults(func=cmd_pybamm)
 

@@ -49,6 +49,7 @@ class CellPack:
         cells_in_parallel: cells in parallel.
         ambient_temperature_c: ambient and initial cell temperature [degC].
         thermal: PyBaMM thermal option, "isothermal" or "lumped".
+        initial_soc: the cell's SOC at the start, in (0, 1]; None: the run's own.
         source: the file it was read from.
     """
 
@@ -58,6 +59,7 @@ class CellPack:
     cells_in_parallel: int
     ambient_temperature_c: float
     thermal: str
+    initial_soc: float | None = None
     source: str = ""
 
     @property
@@ -85,7 +87,8 @@ def load_pack(path: str | Path | None = None) -> CellPack:
     raw = read_yaml(p, what="PyBaMM pack file")
     if not isinstance(raw, dict):
         raise TwinInputError(f"PyBaMM pack file '{p}' must hold a mapping")
-    need = ("parameter_set", "model", "cells_in_series", "cells_in_parallel", "ambient_temperature_c", "thermal")
+    need = ("parameter_set", "model", "cells_in_series", "cells_in_parallel", "ambient_temperature_c", "thermal",
+            "initial_soc")
     missing = [k for k in need if k not in raw]
     if missing:
         raise TwinInputError(f"PyBaMM pack file '{p}': missing {', '.join(missing)}")
@@ -105,9 +108,25 @@ def load_pack(path: str | Path | None = None) -> CellPack:
                              f"got {raw['thermal']!r}")
     if not isinstance(raw["parameter_set"], str) or not raw["parameter_set"]:
         raise TwinInputError(f"PyBaMM pack file '{p}': parameter_set must be a name, got {raw['parameter_set']!r}")
+    soc = raw["initial_soc"]
+    if soc == "run":
+        soc = None
+    else:
+        soc = check_soc(soc, f"PyBaMM pack file '{p}': initial_soc")
     return CellPack(parameter_set=raw["parameter_set"], model=model, cells_in_series=int(raw["cells_in_series"]),
                     cells_in_parallel=int(raw["cells_in_parallel"]), ambient_temperature_c=float(amb),
-                    thermal=str(raw["thermal"]), source=str(p))
+                    thermal=str(raw["thermal"]), initial_soc=soc, source=str(p))
+
+
+def check_soc(value: Any, what: str) -> float:
+    """A state of charge in (0, 1].
+
+    Raises:
+        TwinInputError: anything else (the message starts with `what`).
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 < float(value) <= 1.0:
+        raise TwinInputError(f"{what} must be a number in (0, 1] or 'run', got {value!r}")
+    return float(value)
 
 
 def check_model(name: str) -> str:
@@ -313,7 +332,7 @@ def pybamm_version() -> str | None:
 
 
 def run_cell_model(profile: Profile, pack: CellPack, model: str | None = None,
-                   parameter_set: str | None = None) -> CellResult:
+                   parameter_set: str | None = None, initial_soc: float | None = None) -> CellResult:
     """Run the profile through a PyBaMM model and compare it with the twin's figures in `profile.meta`.
 
     Args:
@@ -321,6 +340,7 @@ def run_cell_model(profile: Profile, pack: CellPack, model: str | None = None,
         pack: the layout (and the default model and parameter set).
         model: "SPMe" or "DFN" (default: the pack file's).
         parameter_set: PyBaMM parameter set (default: the pack file's).
+        initial_soc: the cell's SOC at the start (default: the pack file's; there 'run' = the run's own).
 
     Returns:
         The cell's series and the figures: PyBaMM's charge throughput × cells in parallel against the twin's
@@ -347,7 +367,12 @@ def run_cell_model(profile: Profile, pack: CellPack, model: str | None = None,
                    "Ambient temperature [K]": amb_k, "Initial temperature [K]": amb_k})
     cls = {"SPMe": pybamm.lithium_ion.SPMe, "DFN": pybamm.lithium_ion.DFN}[name]
     cell_model = cls(options={"thermal": pack.thermal})
-    soc0 = float(profile.meta.get("initial_soc", 1.0))
+    if initial_soc is not None:
+        soc0 = check_soc(initial_soc, "initial SOC")
+    elif pack.initial_soc is not None:
+        soc0 = pack.initial_soc
+    else:
+        soc0 = float(profile.meta.get("initial_soc", 1.0))
     v_lo = float(values["Lower voltage cut-off [V]"])
     v_hi = float(values["Upper voltage cut-off [V]"])
     cap_ah = float(values["Nominal cell capacity [A.h]"])
@@ -385,6 +410,7 @@ def run_cell_model(profile: Profile, pack: CellPack, model: str | None = None,
         "cells_in_series": n_s,
         "cells_in_parallel": n_p,
         "pybamm_time_s": took_s,
+        "initial_soc": {"twin": float(profile.meta.get("initial_soc", float("nan"))), "cell": soc0},
         "charge_pack_ah": {"twin": q_twin, "pybamm": q_pack, "rel_difference": _rel(q_pack, q_twin)},
         "energy_pack_terminal_wh": {"twin": e_twin, "pybamm": e_pack, "rel_difference": _rel(e_pack, e_twin)},
         "heat_pack_wh": {"twin": float(m["twin_heat_wh"]), "pybamm": heat_pack_wh},
