@@ -8,7 +8,7 @@ import numpy as np
 
 from twin.cli import main
 
-SHORT_CYCLE = (np.array([0.0, 4.0, 9.0, 14.0, 30.0, 40.0]), np.array([0.0, 0.0, 100.0, 100.0, 0.0, 0.0]))
+SHORT_CYCLE = (np.array([0.0, 4.0, 9.0, 14.0, 22.0, 30.0, 40.0]), np.array([0.0, 0.0, 100.0, 100.0, 50.0, 0.0, 0.0]))
 """40 s: standstill, 0 -> 100 km/h in 5 s (beyond the van: it falls behind from the first second of the
 ramp), a hold, a stop."""
 
