@@ -60,7 +60,8 @@ def cmd_pybamm(args: argparse.Namespace) -> int:
     else:
         q, e = f["charge_pack_ah"], f["energy_pack_terminal_wh"]
         print(f"PyBaMM {f['pybamm_version']} {f['model']} ({f['parameter_set']}, {f['cells_in_series']}s"
-              f"{f['cells_in_parallel']}p) on {profile.meta.get('cycle', '?')}: {f['pybamm_time_s']:.1f} s")
+              f"{f['cells_in_parallel']}p) on {profile.meta.get('cycle', '?')}: {f['pybamm_time_s']:.1f} s "
+              f"({f['pybamm_cpu_s']:.1f} s CPU)")
         soc = f["initial_soc"]
         print(f"  initial SOC: twin {100 * soc['twin']:.1f} %, cell {100 * soc['cell']:.1f} %")
         print(f"  charge throughput, pack: twin {q['twin']:.4f} Ah, PyBaMM {q['pybamm']:.4f} Ah "

@@ -345,7 +345,8 @@ def run_cell_model(profile: Profile, pack: CellPack, model: str | None = None,
     Returns:
         The cell's series and the figures: PyBaMM's charge throughput × cells in parallel against the twin's
         (relative difference), the pack energy at the terminals (cell energy × cells) against the twin's,
-        the heat, the cell voltage range against the parameter set's limits, and the time PyBaMM took.
+        the heat, the cell voltage range against the parameter set's limits, and the time PyBaMM took (wall
+        and CPU: building, discretising and solving the model).
 
     Raises:
         TwinInputError: PyBaMM is not installed, the model or parameter set is unknown, or the solve failed
@@ -376,7 +377,7 @@ def run_cell_model(profile: Profile, pack: CellPack, model: str | None = None,
     v_lo = float(values["Lower voltage cut-off [V]"])
     v_hi = float(values["Upper voltage cut-off [V]"])
     cap_ah = float(values["Nominal cell capacity [A.h]"])
-    t_start = time.perf_counter()
+    t_start, cpu_start = time.perf_counter(), time.process_time()
     try:
         # atol 1e-9 (PyBaMM's default 1e-6): the solver's own charge state (discharge capacity, in A h) then
         # stays within ~1e-6 of the charge its current passes; with 1e-6 it drifts by ~5e-4 over a WLTC-1
@@ -385,7 +386,7 @@ def run_cell_model(profile: Profile, pack: CellPack, model: str | None = None,
         sol = sim.solve(t_eval=t, initial_soc=soc0)  # every point a stop: the solver steps on no kink of the current
     except Exception as exc:  # noqa: BLE001 - solver and model errors of many kinds
         raise TwinInputError(f"PyBaMM ({name}, {pset}) failed: {_first_line(exc)}") from None
-    took_s = time.perf_counter() - t_start
+    took_s, cpu_s = time.perf_counter() - t_start, time.process_time() - cpu_start
     ts = np.asarray(sol["Time [s]"].entries, dtype=float)
     if ts[-1] < float(t[-1]) * (1.0 - 1e-9):
         reason = getattr(sol, "termination", "?")
@@ -410,6 +411,7 @@ def run_cell_model(profile: Profile, pack: CellPack, model: str | None = None,
         "cells_in_series": n_s,
         "cells_in_parallel": n_p,
         "pybamm_time_s": took_s,
+        "pybamm_cpu_s": cpu_s,
         "initial_soc": {"twin": float(profile.meta.get("initial_soc", float("nan"))), "cell": soc0},
         "charge_pack_ah": {"twin": q_twin, "pybamm": q_pack, "rel_difference": _rel(q_pack, q_twin)},
         "energy_pack_terminal_wh": {"twin": e_twin, "pybamm": e_pack, "rel_difference": _rel(e_pack, e_twin)},
