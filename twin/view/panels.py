@@ -216,6 +216,8 @@ def make_panel_plugin(replay: Replay, clock: ReplayClock, motor_map: dict[str, A
             if implot.BeginPlot("##motor", vec2(-1.0, -1.0)):
                 implot.SetupAxes("motor speed [rpm]", "torque [N m]")
                 implot.SetupAxesLimits(x0, x1, y0, y1, implot.Cond.Always)
+                implot.SetupLegend(int(implot.Location.South),  # below the map, not over it
+                                   int(implot.LegendFlags.Outside) | int(implot.LegendFlags.Horizontal))
                 for lev, xs, ys in motor_map["levels"]:
                     _line(f"{100 * lev:.0f} %", xs, ys, int(implot.LineFlags.Segments))
                 _line("envelope", motor_map["speed_rpm"], motor_map["drive_nm"])

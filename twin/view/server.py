@@ -42,7 +42,7 @@ class ServerInfo:
     """Filled by the viewer thread once the socket is bound (``ready`` is set), or with ``error``."""
 
     host: str = ""
-    port: int = 0
+    port: int | None = None
     ready: threading.Event = field(default_factory=threading.Event)
     error: BaseException | None = None
     viewer: Any = None
