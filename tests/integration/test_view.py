@@ -96,17 +96,17 @@ def test_run_folders_it_cannot_show(run_dir, tmp_path, capsys):  # noqa: ANN001
 class _View:
     """`twin view --run DIR --paused --at AT_S --port 0` in a subprocess; the port from its 'serving' line."""
 
-    def __init__(self, run_dir: Path) -> None:
-        self.p = subprocess.Popen([sys.executable, "-m", "twin", "view", "--run", str(run_dir), "--at", str(AT_S),
-                                   "--paused", "--port", "0"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                  text=True)
+    def __init__(self, run_dir: Path | None, *args: str, host: str = r"127\.0\.0\.1") -> None:
+        source = ["--run", str(run_dir), "--at", str(AT_S), "--paused"] if run_dir is not None else []
+        self.p = subprocess.Popen([sys.executable, "-m", "twin", "view", *source, "--port", "0", *args],
+                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         self.lines: list[str] = []
         self.port = 0
         deadline = time.monotonic() + 120.0
         assert self.p.stdout is not None
         for line in self.p.stdout:
             self.lines.append(line)
-            m = re.search(r"twin view: serving .* on http://127\.0\.0\.1:(\d+)/", line)
+            m = re.search(r"twin view: serving .* on http://" + host + r":(\d+)/", line)
             if m:
                 self.port = int(m.group(1))
                 break
@@ -171,6 +171,20 @@ def test_a_browser_that_goes_away_leaves_the_server_running(run_dir):  # noqa: A
         _streamed_states(v.port, 1)  # connect, then drop the connection
         assert v.p.poll() is None
         assert len(_streamed_states(v.port, 1)) == 1  # a new one is served
+    finally:
+        rc = v.stop(signal.SIGTERM)
+    assert rc == 143 and not _listening(v.port)
+
+
+def test_live_view_simulates_first_and_another_host_is_warned(tmp_path):  # noqa: ANN001
+    """Without --run the cycle is simulated as `twin run` does, then served; --host 0.0.0.0 says it is open."""
+    cyc = short_cycle_csv(tmp_path / "ramp.csv")
+    v = _View(None, "dyno", "--cycle", str(cyc), "--fr", "4.3", "--host", "0.0.0.0", host=r"0\.0\.0\.0")
+    try:
+        text = "".join(v.lines)
+        assert "warning: serving on 0.0.0.0" in text and "no authentication" in text
+        assert "ramp, final ratio 4.3" in text
+        assert _listening(v.port)
     finally:
         rc = v.stop(signal.SIGTERM)
     assert rc == 143 and not _listening(v.port)
