@@ -98,8 +98,12 @@ class _View:
 
     def __init__(self, run_dir: Path | None, *args: str, host: str = r"127\.0\.0\.1") -> None:
         source = ["--run", str(run_dir), "--at", str(AT_S), "--paused"] if run_dir is not None else []
+        # Studio keeps its window layout in ~/.mujoco.ini: a home of its own gives the default layout and
+        # leaves the user's file alone
+        self.home = tempfile.mkdtemp(prefix="twin-view-home-")
         self.p = subprocess.Popen([sys.executable, "-m", "twin", "view", *source, "--port", "0", *args],
-                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                  env={**os.environ, "HOME": self.home})
         self.lines: list[str] = []
         self.port = 0
         deadline = time.monotonic() + 120.0
@@ -124,6 +128,7 @@ class _View:
             self.p.kill()
             raise
         self.lines.append(out)
+        shutil.rmtree(self.home, ignore_errors=True)
         return self.p.returncode
 
 
@@ -292,11 +297,12 @@ def test_chromium_draws_the_scene_and_the_panels(run_dir, tmp_path):  # noqa: AN
     img = iio.imread(path)[..., :3].astype(float)
     h, w = img.shape[:2]
     assert (w, h) == (width, img.shape[0]) and h > 0.5 * height
-    # Studio docks its own Options (left) and Inspector (right) panels; the scene sits between them, above
-    # the wide panels (Replay, Speed, Battery: tabs), and the square one (Motor) shares the right dock
+    # the layout of twin.view.server.PANEL_DOCKS: Speed on the left, Motor on the right, Replay and Battery
+    # (tabs) below the scene, which sits in the middle
     scene = img[int(0.12 * h):int(0.45 * h), int(0.4 * w):int(0.6 * w)]
     assert scene.std() > 8.0, "the scene's area is flat: nothing drawn"
     assert len(np.unique(scene.reshape(-1, 3), axis=0)) > 100
-    for name, area in (("wide", img[int(0.55 * h):int(0.9 * h), int(0.4 * w):int(0.6 * w)]),
-                       ("right", img[int(0.15 * h):int(0.85 * h), int(0.75 * w):])):
+    for name, area in (("left", img[int(0.15 * h):int(0.85 * h), :int(0.2 * w)]),
+                       ("bottom", img[int(0.65 * h):int(0.9 * h), int(0.4 * w):int(0.6 * w)]),
+                       ("right", img[int(0.15 * h):int(0.85 * h), int(0.8 * w):])):
         assert area.std() > 8.0, f"the {name} panels' area is flat"

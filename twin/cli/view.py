@@ -22,6 +22,7 @@ _RUN_ONLY = ("cycle", "downscale", "cap", "gears", "params", "fr", "progress")
 
 def cmd_view(args: argparse.Namespace) -> int:
     """Serve the run; returns only when stopped (Ctrl-C and SIGTERM unwind through `twin.cli.app.main`)."""
+    import twin.render  # noqa: F401 - first: it chooses MUJOCO_GL before mujoco is imported (the replay uses its frames)
     from twin.view import server
 
     host = args.host

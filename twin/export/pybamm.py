@@ -367,7 +367,8 @@ def run_cell_model(profile: Profile, pack: CellPack, model: str | None = None,
     values.update({"Current function [A]": pybamm.Interpolant(t, i, pybamm.t, interpolator="linear"),
                    "Ambient temperature [K]": amb_k, "Initial temperature [K]": amb_k})
     cls = {"SPMe": pybamm.lithium_ion.SPMe, "DFN": pybamm.lithium_ion.DFN}[name]
-    cell_model = cls(options={"thermal": pack.thermal})
+    # "heat of mixing" is PyBaMM's default since 26.x; named so that the choice is visible (and PyBaMM quiet)
+    cell_model = cls(options={"thermal": pack.thermal, "heat of mixing": "true"})
     if initial_soc is not None:
         soc0 = check_soc(initial_soc, "initial SOC")
     elif pack.initial_soc is not None:

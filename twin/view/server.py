@@ -35,6 +35,8 @@ FRAME_PERIOD_S = 1.0 / 60.0
 """The main loop's period: the replay is posed and synced at about the browser's frame rate."""
 
 _START_TIMEOUT_S = 60.0
+PANEL_DOCKS = {"speed": "left", "replay": "bottom", "battery": "bottom", "motor": "right"}
+"""Where Studio docks the twin's panels the first time (it then keeps the layout in ~/.mujoco.ini)."""
 
 
 @dataclass
@@ -134,12 +136,16 @@ def serve(model: Any, pose: Callable[[Any, float], None], clock: Any, plugins: l
     from mujoco.studio import app as studio_app
 
     info = ServerInfo()
+    # Studio's own Options (physics stepping: its Pause/Run do not move a replay) and Inspector panels start
+    # hidden (Studio's View menu shows them); the twin's panels take their docks
+    app_config = studio_app.Config(show_options=False, show_inspector=False, hosted_guis={
+        f"twin_{name}": studio_app.HostedGuiConfig(dock=dock) for name, dock in PANEL_DOCKS.items()})
     config = viewer_protocol.ViewerConfig(gfx="web", http_port=int(port), private=is_loopback(host), title=title)
     viewer_cls = _viewer_class(host, info)
 
     def target(endpoint: Any) -> None:
         try:
-            viewer = viewer_cls(config, endpoint, plugins=[studio_app.App(), *plugins])
+            viewer = viewer_cls(config, endpoint, plugins=[studio_app.App(app_config), *plugins])
         except BaseException as exc:
             info.error = exc
             info.ready.set()
