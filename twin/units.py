@@ -12,3 +12,6 @@ W_TO_KW = 1.0e-3
 KW_TO_W = 1.0e3
 HP_TO_W = 745.699872  # mechanical horsepower
 AS_TO_AH = 1.0 / 3600.0
+
+ZERO_C_IN_K = 273.15
+"""0 °C in kelvin (the definition of the Celsius scale): T[K] = T[°C] + ZERO_C_IN_K."""

@@ -369,7 +369,7 @@ LAYERS: dict[str, tuple[str, ...]] = {  # layer -> the modules (or packages, wit
     "lab": ("twin.lab",),
     "plots": ("twin.plots",),
     "studies": ("twin.studies",),
-    "output": ("twin.render", "twin.report"),
+    "output": ("twin.render", "twin.report", "twin.view", "twin.export"),
     "front": ("twin.__main__", "twin.api", "twin.cli"),
 }
 MAY_IMPORT: dict[str, set[str]] = {

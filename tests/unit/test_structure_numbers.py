@@ -121,6 +121,9 @@ PACKAGES = ("twin", "controllers")
 
 #: (module, function or Class.method, parameter) -> why this numeric keyword default is not a vehicle number.
 ALLOWED_DEFAULTS: dict[tuple[str, str, str], str] = {
+    ("twin.view", "open_view", "speed"): "play speed of the replay: real time",
+    ("twin.view.panels", "efficiency_contours", "n_grid"): "drawing: grid points per axis of the efficiency contours",
+    ("twin.view.server", "serve", "port"): "network: 0 = the first free port (the CLI's --port default)",
     ("twin.backward.battery_solver", "first_order_lag", "y0"): "initial state of the filter: at rest",
     ("twin.backward.battery_solver", "simulate_power_profile", "n_iter"): "solver passes (numerical choice, "
                                                                           "docs/PERFORMANCE.md)",
@@ -189,6 +192,16 @@ ALLOWED_CONSTANTS: dict[tuple[str, str], str] = {
     ("twin.cycles.traces", "_MAX_ABS_GRADE"): "input check: grade 1 (45 degrees) at most",
     ("twin.cycles.traces", "_GRADE_TOLERANCE"): "numerical tolerance",
     ("twin.cycles.traces", "_SPEED_COLUMNS"): "units of a cycle file's speed column (unit factors)",
+    ("twin.export.pybamm", "SOLVER_RTOL"): "numerical: PyBaMM's solver tolerance (docs/PYBAMM.md)",
+    ("twin.export.pybamm", "SOLVER_ATOL"): "numerical: PyBaMM's solver tolerance (docs/PYBAMM.md)",
+    ("twin.export.pybamm", "_UNIFORM_REL"): "numerical tolerance: steps equal to 1e-9 are one step",
+    ("twin.view.panels", "_EFFICIENCY_LEVELS"): "drawing: the efficiency contours drawn on the motor map",
+    ("twin.view.panels", "_PLOT_POINTS"): "drawing: points per plotted line (a frame stays cheap)",
+    ("twin.view.panels", "_WINDOW_S"): "drawing: cycle time shown around the cursor",
+    ("twin.view.panels", "_TRAIL_S"): "drawing: cycle time of the operating point's trail",
+    ("twin.view.replay", "PLAY_SPEEDS"): "user interface: the play speeds offered",
+    ("twin.view.server", "FRAME_PERIOD_S"): "user interface: 60 frames per second",
+    ("twin.view.server", "_START_TIMEOUT_S"): "infrastructure: how long the server may take to start",
     ("twin.cli.common", "HELP_WIDTH"): "layout: every --help example fits in 100 columns (issue 18)",
     ("twin.lab.calibration", "WORSE_SLACK_PCT"): "numerical: a change of the validation error under 0.005 points "
                                                  "is neither better nor worse",

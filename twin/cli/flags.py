@@ -59,6 +59,10 @@ FLAGS: dict[str, str] = {
     "end_s": "--end",
     "quality": "--quality",
     "spin": "--spin",
+    # the browser view and the PyBaMM export (twin.view, twin.export)
+    "port": "--port",
+    "host": "--host",
+    "dt_s": "--dt",
 }
 
 
