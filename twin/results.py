@@ -40,9 +40,13 @@ SUMMARY_KEYS: tuple[str, ...] = (
     "model", "cycle", "cycle_source", "final_ratio", "gear_strategy", "duration_s", "distance_km", "distance_ref_km",
     "energy_wheel_positive_wh", "energy_wheel_negative_wh", "energy_battery_discharge_wh",
     "energy_battery_regen_wh", "energy_battery_net_wh", "energy_battery_terminal_net_wh",
-    "consumption_wh_per_km", "soc_start", "soc_end", "losses_wh", "audit", "audit_residual_pct", "trace",
+    "consumption_wh_per_km", "consumption_internal_wh_per_km", "soc_start", "soc_end", "losses_wh", "audit", "audit_residual_pct", "trace",
 )
-"""Top-level keys every summary has, in this order (then the model's own sub-object and `warnings`)."""
+"""Top-level keys every summary has, in this order (then the model's own sub-object and `warnings`).
+
+One consumption: `consumption_wh_per_km` is the net energy at the pack terminals per km driven (what a
+meter on the pack reads, as on a dyno's power analyser); `consumption_internal_wh_per_km` is the cells'
+net energy (E i, terminals + the pack's internal loss R i^2) per km, a named figure of its own."""
 
 LOSS_KEYS: tuple[str, ...] = ("driveline", "motor", "battery", "friction_brake")
 TRACE_KEYS: tuple[str, ...] = ("infeasible_s", "first_infeasible_s", "max_behind_kmh", "distance_deficit_m")

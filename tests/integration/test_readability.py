@@ -22,7 +22,7 @@ def test_the_difference_column_shows_only_meaningful_differences() -> None:
                                                              audit_residual_pct=0.05, runtime_s=4.0, soc_end=0.94)],
                              difference=True)
     rows = {line.split("  ")[0]: line for line in table.splitlines()}
-    assert rows["battery net, cells [Wh]"].rstrip().endswith("+1 (+1.00 %)")
+    assert rows["internal (cell) energy, net [Wh]"].rstrip().endswith("+1 (+1.00 %)")
     assert rows["energy audit residual [%]"].rstrip().endswith("5.00e-02")  # no difference: two noises
     assert rows["run time [s]"].rstrip().endswith("4.000")
     assert "%" not in rows["SOC end [%]"].split("95.000")[-1].replace("[%]", "")  # a percentage: absolute only
@@ -34,9 +34,10 @@ def test_study_tables_carry_units_and_say_when_they_show_a_subset(van_params) ->
 
     res = sweep.run_sweep(van_params, [load_cycle("nedc")], [3.0 + 0.1 * k for k in range(21)])
     text = sweep.format_text(res)
-    for head in ("final ratio", "consumption [Wh/km]", "net [Wh]", "SOC end [%]", "cannot follow [s]"):
+    for head in ("final ratio", "at the terminals [Wh/km]", "terminals [Wh]", "internal (cells) [Wh/km]",
+                 "internal loss [Wh]", "SOC end [%]", "cannot follow [s]"):
         assert head in text
-    assert "11 of 21 ratios shown" in text
+    assert "12 of 22 ratios shown, the study's 4.3 and 3.54 among them" in text  # 3.54 added, 4.3 on the grid
     small = sweep.format_text(sweep.run_sweep(van_params, [load_cycle("nedc")], [4.3, 3.54]))
     assert "ratios shown" not in small
 

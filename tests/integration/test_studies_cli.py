@@ -21,10 +21,17 @@ def test_sweep_json_marks_feasibility_and_optimum(capsys):
     res = json.loads(out)
     assert set(res["cycles"]) == {"nedc", "wltc2"}
     for c in res["cycles"].values():
-        assert [p["fr"] for p in c["points"]] == [3.5, 3.75, 4.0, 4.25, 4.5]
+        assert [p["fr"] for p in c["points"]] == [3.5, 3.54, 3.75, 4.0, 4.25, 4.3, 4.5]  # the study's axles added
         for p in c["points"]:
-            assert set(p) == {"fr", "consumption_wh_per_km", "feasible", "infeasible_s", "energy_battery_net_wh",
-                              "soc_end", "distance_km", "distance_deficit_m"}
+            assert set(p) == {"fr", "consumption_wh_per_km", "feasible", "comparable", "infeasible_s",
+                              "energy_battery_terminal_net_wh", "energy_battery_net_wh",
+                              "consumption_internal_wh_per_km", "energy_battery_internal_loss_wh", "soc_end",
+                              "distance_km", "distance_deficit_m", "study_ratio"}
+            assert p["study_ratio"] == (p["fr"] in (3.54, 4.3))
+            # one consumption: at the terminals; the cells' figure is terminals + the internal loss
+            assert p["consumption_wh_per_km"] == pytest.approx(p["energy_battery_terminal_net_wh"] / p["distance_km"])
+            assert p["energy_battery_net_wh"] == pytest.approx(p["energy_battery_terminal_net_wh"]
+                                                               + p["energy_battery_internal_loss_wh"], rel=1e-9)
             assert p["feasible"] == (p["infeasible_s"] == 0)
         feas = [p for p in c["points"] if p["feasible"]]
         if feas:
@@ -43,8 +50,9 @@ def test_sweep_out_refuses_overwrite_unless_force(capsys, tmp_path):
     for name in ("sweep.csv", "sweep.json", "sweep.png"):
         assert (out / name).is_file(), name
     header = (out / "sweep.csv").read_text().splitlines()[0]
-    assert header == ("cycle,fr,consumption_wh_per_km,feasible,infeasible_s,energy_battery_net_wh,soc_end,"
-                      "distance_km,distance_deficit_m")
+    assert header == ("cycle,fr,consumption_wh_per_km,feasible,comparable,infeasible_s,energy_battery_terminal_net_wh,"
+                      "energy_battery_net_wh,consumption_internal_wh_per_km,energy_battery_internal_loss_wh,soc_end,"
+                      "distance_km,distance_deficit_m,study_ratio")
     before = (out / "sweep.csv").read_bytes()
     code, _, err = run_cli(capsys, "sweep", "--fr", "4.0", "--cycle", "nedc", "--out", str(out))
     assert code == 2 and "exists" in err and len(err.strip().splitlines()) == 1

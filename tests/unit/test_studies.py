@@ -69,6 +69,8 @@ def test_sweep_optimum_is_least_consumption_among_feasible_points(van_params):
     cyc = _trapezoid_cycle()
     frs = [round(3.0 + 0.1 * k, 10) for k in range(21)]
     res = sweep.run_sweep(van_params, [cyc], frs, gear_strategy="fixed:3")["cycles"]["trap"]
+    frs = sweep.with_study_ratios(frs)  # the sweep adds the study's axle 3.54 (4.3 is on the grid)
+    assert [p["fr"] for p in res["points"]] == frs and 3.54 in frs
     direct = {fr: run_backward(van_params.with_final_ratio(fr), cyc, "fixed:3").summary for fr in frs}
     feas = [fr for fr in frs if direct[fr]["trace"]["infeasible_s"] == 0]
     assert 0 < len(feas) < len(frs)  # the case the rule is for
@@ -77,6 +79,18 @@ def test_sweep_optimum_is_least_consumption_among_feasible_points(van_params):
     cheapest_overall = min(frs, key=lambda fr: direct[fr]["consumption_wh_per_km"])
     assert cheapest_overall not in feas  # a capped (infeasible) point is cheaper, and is not chosen
     assert res["n_feasible"] == len(feas)
+    assert [p["comparable"] for p in res["points"]] == [fr in feas for fr in frs]  # some follow: only they compare
+
+
+def test_sweep_marks_an_optimum_on_the_grids_edge(van_params):
+    # WLTC-1 is followed at every ratio and the consumption falls with the ratio: the least is the smallest ratio
+    res = sweep.run_sweep(van_params, [load_cycle("wltc1")], [3.6, 3.8, 4.0])["cycles"]["wltc1"]
+    assert [p["fr"] for p in res["points"]] == [3.54, 3.6, 3.8, 4.0, 4.3]  # the study's axles added, in order
+    assert res["optimum_fr"] == 3.54 and res["optimum_on_edge"] is True and "grid's edge" in res["note"]
+    inner = sweep.optimum([{**p, "consumption_wh_per_km": 100.0 + (p["fr"] - 3.8) ** 2} for p in res["points"]])
+    assert inner["optimum_fr"] == 3.8 and inner["optimum_on_edge"] is False and "edge" not in inner["note"]
+    text = sweep.format_text({"cycles": {"wltc1": res}})
+    assert "optimum, at the grid's edge" in text and text.count("the study's axle") == 2
 
 
 def test_sweep_optimum_when_nothing_feasible():

@@ -317,7 +317,8 @@ def _summaries(c: Components, cycle: Cycle, pt: dict[str, np.ndarray], strategy:
             "energy_battery_regen_wh": row["e_reg"],
             "energy_battery_net_wh": e_net,
             "energy_battery_terminal_net_wh": row["term"],
-            "consumption_wh_per_km": e_net / d_km if d_km > 0 else float("nan"),
+            "consumption_wh_per_km": row["term"] / d_km if d_km > 0 else float("nan"),  # at the terminals
+            "consumption_internal_wh_per_km": e_net / d_km if d_km > 0 else float("nan"),  # the cells
             "soc_start": float(p.battery.soc_initial),
             "soc_end": row["soc_end"],
             "losses_wh": {name: row["t_" + name] for name in ("driveline", "motor", "battery", "friction_brake")},

@@ -473,6 +473,7 @@ def _summary(p: VehicleParams, c: Any, cycle: Cycle, strategy: gearlib.GearStrat
     w_neg = np.minimum(s["wheel_power_w"], 0.0)
     losses = {"driveline": sums["drv"] * wh, "motor": sums["mot"] * wh, "battery": sums["bat"] * wh,
               "friction_brake": (sums["brk"] + sums["refused"]) * wh}
+    e_term = float((s["battery_terminal_power_w"] * dt_c).sum()) * wh
     common = {
         "model": "forward",
         "cycle": cycle.name,
@@ -487,8 +488,9 @@ def _summary(p: VehicleParams, c: Any, cycle: Cycle, strategy: gearlib.GearStrat
         "energy_battery_discharge_wh": e_dis,
         "energy_battery_regen_wh": e_reg,
         "energy_battery_net_wh": sums["batt"] * wh,
-        "energy_battery_terminal_net_wh": float((s["battery_terminal_power_w"] * dt_c).sum()) * wh,
-        "consumption_wh_per_km": sums["batt"] * wh / dist_km if dist_km > 0 else float("nan"),
+        "energy_battery_terminal_net_wh": e_term,
+        "consumption_wh_per_km": e_term / dist_km if dist_km > 0 else float("nan"),  # at the terminals
+        "consumption_internal_wh_per_km": sums["batt"] * wh / dist_km if dist_km > 0 else float("nan"),  # cells
         "soc_start": float(p.battery.soc_initial),
         "soc_end": float(s["battery_soc"][-1]) if len(t) else float(p.battery.soc_initial),
         "losses_wh": losses,

@@ -1,8 +1,14 @@
 """Consumption against the final-drive ratio, per cycle (the study's Fig. 7), and the best ratio.
 
 A point is *feasible* when the van can follow the whole trace at that ratio
-(`summary["trace"]["infeasible_s"] == 0`). The optimum of a cycle is the ratio with the least net
-battery energy per km among the feasible points; when no ratio lets the van follow the cycle there is
+(`summary["trace"]["infeasible_s"] == 0`). A point is *comparable* when its consumption can be set
+beside the optimum's: it follows the trace, or (on a cycle no ratio follows) it drives the cycle as well
+as any ratio can (`mark_comparable`); every other point is marked *not comparable* in the table and the
+figure (its figure is that of a slower, shorter drive). Consumption is the net energy at the
+pack terminals per km (what a meter reads); the cells' figure is in `consumption_internal_wh_per_km`.
+The study's two axles (`STUDY_RATIOS`, 4.3 and 3.54) are always swept, added to the grid where it
+misses them. The optimum of a cycle is the ratio with the least consumption among the feasible points;
+an optimum at the end of the grid is marked as such (`optimum_on_edge`: the best ratio may lie beyond); when no ratio lets the van follow the cycle there is
 no optimum (None), and the result says so and names the ratios that come closest (fewest seconds the
 van cannot follow; least consumption among those). A point that cannot be followed still carries the
 energy of the capped motor torque, which is *less* than following the trace would take: comparing
@@ -30,8 +36,13 @@ from twin.errors import TwinInputError
 from twin.studies import DEFAULT_SCENE, check_model, new_figure, rows_to_csv, run_model
 
 OUTPUT_FILES = ("sweep.csv", "sweep.json", "sweep.png")
-CSV_COLUMNS = ("cycle", "fr", "consumption_wh_per_km", "feasible", "infeasible_s", "energy_battery_net_wh",
-               "soc_end", "distance_km", "distance_deficit_m")
+CSV_COLUMNS = ("cycle", "fr", "consumption_wh_per_km", "feasible", "comparable", "infeasible_s",
+               "energy_battery_terminal_net_wh", "energy_battery_net_wh", "consumption_internal_wh_per_km",
+               "energy_battery_internal_loss_wh", "soc_end", "distance_km", "distance_deficit_m", "study_ratio")
+STUDY_RATIOS = (4.3, 3.54)
+"""The study's two axles: every sweep has them (`with_study_ratios`)."""
+NOT_COMPARABLE = "not comparable"
+"""The mark of a point where the van does not follow the trace."""
 
 
 def point_from_summary(summary: dict[str, Any], fr: float) -> dict[str, Any]:
@@ -41,8 +52,13 @@ def point_from_summary(summary: dict[str, Any], fr: float) -> dict[str, Any]:
         "fr": float(fr),
         "consumption_wh_per_km": float(summary["consumption_wh_per_km"]),
         "feasible": inf_s == 0.0,
+        "comparable": inf_s == 0.0,  # the cycle's other points decide (mark_comparable)
         "infeasible_s": inf_s,
+        "energy_battery_terminal_net_wh": float(summary["energy_battery_terminal_net_wh"]),
         "energy_battery_net_wh": float(summary["energy_battery_net_wh"]),
+        "consumption_internal_wh_per_km": float(summary["consumption_internal_wh_per_km"]),
+        "energy_battery_internal_loss_wh": float(summary["losses_wh"]["battery"]),
+        "study_ratio": any(math.isclose(float(fr), x, abs_tol=1e-9) for x in STUDY_RATIOS),
         "soc_end": float(summary["soc_end"]),
         "distance_km": float(summary["distance_km"]),
         "distance_deficit_m": float(summary.get("trace", {}).get("distance_deficit_m", 0.0)),
@@ -59,6 +75,19 @@ def _forward_point(model: str, params: VehicleParams, cycle: Cycle, fr: float, g
 CLOSEST_DISTANCE_TOL_M = 10.0
 """When no ratio follows the whole cycle, ratios count as 'driving the cycle as well as any ratio can'
 when they fall short of the trace's distance by at most this much more than the best ratio does."""
+
+
+def with_study_ratios(final_ratios: Sequence[float]) -> list[float]:
+    """The ratios with the study's axles added where missing, in ascending order if any was added."""
+    frs = [float(x) for x in final_ratios]
+    missing = [x for x in STUDY_RATIOS if not any(math.isclose(x, f, abs_tol=1e-9) for f in frs)]
+    return sorted(frs + missing) if missing else frs
+
+
+def on_edge(fr: float | None, grid: Sequence[float]) -> bool:
+    """Whether a ratio is the smallest or the largest of a grid of more than one ratio."""
+    return fr is not None and len(grid) > 1 and (math.isclose(fr, min(grid), abs_tol=1e-9)
+                                                 or math.isclose(fr, max(grid), abs_tol=1e-9))
 
 
 def optimum(points: Sequence[dict[str, Any]]) -> dict[str, Any]:
@@ -84,7 +113,7 @@ def optimum(points: Sequence[dict[str, Any]]) -> dict[str, Any]:
         out["optimum_basis"] = "follows the trace"
         out["note"] = (f"least consumption among the {len(feas)} ratios where the van follows the trace: "
                        f"{best['fr']:g} ({best['consumption_wh_per_km']:.1f} Wh/km)")
-        return out
+        return _edge(out, points)
     least = min(p["infeasible_s"] for p in points)
     closest = min((p for p in points if p["infeasible_s"] == least),
                   key=lambda p: (p["consumption_wh_per_km"], p["fr"]))
@@ -101,6 +130,29 @@ def optimum(points: Sequence[dict[str, Any]]) -> dict[str, Any]:
                    f"off the trace); among the {len(near)} ratios that drive it as well as any can (distance "
                    f"short by at most {d_min + CLOSEST_DISTANCE_TOL_M:.0f} m), {best['fr']:g} uses least "
                    f"({best['consumption_wh_per_km']:.1f} Wh/km)")
+    return _edge(out, points)
+
+
+def mark_comparable(points: Sequence[dict[str, Any]]) -> None:
+    """Set each point's ``comparable``: it follows the trace; or, where no point of the cycle does, its
+    distance deficit is within `CLOSEST_DISTANCE_TOL_M` of the smallest (the basis of `optimum`)."""
+    if any(p["feasible"] for p in points):
+        for p in points:
+            p["comparable"] = bool(p["feasible"])
+        return
+    d_min = min(p.get("distance_deficit_m", 0.0) for p in points)
+    for p in points:
+        p["comparable"] = p.get("distance_deficit_m", 0.0) <= d_min + CLOSEST_DISTANCE_TOL_M
+
+
+def _edge(out: dict[str, Any], points: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Mark an optimum at the end of the swept grid: the least consumption may lie beyond it."""
+    grid = [p["fr"] for p in points]
+    out["optimum_on_edge"] = on_edge(out["optimum_fr"], grid)
+    if out["optimum_on_edge"]:
+        side = "smallest" if math.isclose(out["optimum_fr"], min(grid), abs_tol=1e-9) else "largest"
+        out["note"] += (f"; {out['optimum_fr']:g} is the {side} ratio swept (the grid's edge): the best ratio may "
+                        "lie beyond it")
     return out
 
 
@@ -112,7 +164,7 @@ def run_sweep(params: VehicleParams, cycles: Sequence[Cycle], final_ratios: Sequ
     Args:
         params: base parameters (their final ratio is replaced by each of `final_ratios`).
         cycles: the cycles.
-        final_ratios: the ratios, > 0.
+        final_ratios: the ratios, > 0 (the study's axles, `STUDY_RATIOS`, are added where missing).
         model: 'backward' (vectorised across ratios) or 'forward' (one executor task per point).
         gear_strategy: None = the parameter file's (auto: R83 gears on NEDC, schedule elsewhere).
         scene: forward model scene.
@@ -126,6 +178,7 @@ def run_sweep(params: VehicleParams, cycles: Sequence[Cycle], final_ratios: Sequ
     frs = [float(x) for x in final_ratios]
     if not frs or not all(math.isfinite(x) and x > 0.0 for x in frs):
         raise TwinInputError(f"final ratios: need at least one, each finite and > 0, got {frs}")
+    frs = with_study_ratios(frs)
     per_cycle: dict[str, list[dict[str, Any]]] = {}
     strategies: dict[str, str] = {}
     if model == "backward":
@@ -147,6 +200,7 @@ def run_sweep(params: VehicleParams, cycles: Sequence[Cycle], final_ratios: Sequ
     out_cycles = {}
     for cyc in cycles:
         pts = per_cycle[cyc.name]
+        mark_comparable(pts)
         out_cycles[cyc.name] = {**optimum(pts), "gear_strategy": strategies[cyc.name],
                                 "distance_km": cyc.distance_m / 1000.0, "points": pts}
     return {"model": model, "final_ratios": frs, "cycles": out_cycles}
@@ -168,14 +222,20 @@ def figure(result: dict[str, Any], marks: Sequence[float] = (4.3, 3.54)):  # noq
         fr = np.array([p["fr"] for p in c["points"]])
         cons = np.array([p["consumption_wh_per_km"] for p in c["points"]])
         ok = np.array([p["feasible"] for p in c["points"]])
-        deficit = np.array([p.get("distance_deficit_m", 0.0) for p in c["points"]])
-        slower = deficit > deficit.min() + CLOSEST_DISTANCE_TOL_M
+        slower = ~np.array([p.get("comparable", p["feasible"]) for p in c["points"]])
         ax.plot(fr, cons, color=color, lw=1.0, label=name)
         ax.plot(fr[ok], cons[ok], "o", color=color, ms=4)
         ax.plot(fr[~ok & ~slower], cons[~ok & ~slower], "o", mfc="none", color=color, ms=4)
         ax.plot(fr[slower], cons[slower], "x", color=color, ms=5)
+        if slower.any():  # the first and last ratio that is not comparable, named on the plot
+            for j in sorted({int(np.flatnonzero(slower)[0]), int(np.flatnonzero(slower)[-1])}):
+                ax.annotate(NOT_COMPARABLE, (fr[j], cons[j]), xytext=(3, -9), textcoords="offset points",
+                            fontsize=7, color=color)
         if c["optimum_fr"] is not None:
             ax.plot([c["optimum_fr"]], [c["optimum_consumption_wh_per_km"]], "*", color=color, ms=12)
+            if c.get("optimum_on_edge"):
+                ax.annotate("optimum at the grid's edge", (c["optimum_fr"], c["optimum_consumption_wh_per_km"]),
+                            xytext=(4, 6), textcoords="offset points", fontsize=7, color=color)
     for x in marks:
         ax.axvline(x, color="0.5", lw=0.6, ls="--")
         ax.annotate(f"{x:g}", (x, 1.0), xycoords=("data", "axes fraction"), xytext=(2, -10),
@@ -183,11 +243,13 @@ def figure(result: dict[str, Any], marks: Sequence[float] = (4.3, 3.54)):  # noq
     if marks:
         ax.plot([], [], color="0.5", lw=0.6, ls="--", label="the study's ratios")
     ax.plot([], [], "o", color="0.3", ms=4, label="follows the trace")
-    ax.plot([], [], "o", mfc="none", color="0.3", ms=4, label="off the trace where the motor is short")
-    ax.plot([], [], "x", color="0.3", ms=5, label="drives the cycle slower (top speed)")
-    ax.plot([], [], "*", color="0.3", ms=10, label="optimum")
+    ax.plot([], [], "o", mfc="none", color="0.3", ms=4, label="off the trace where the motor is short,\n"
+            "as at every ratio nearby")
+    ax.plot([], [], "x", color="0.3", ms=5, label="not comparable: does not follow the trace\n"
+            "(drives less, or slower)")
+    ax.plot([], [], "*", color="0.3", ms=10, label="optimum (among the ratios that follow)")
     ax.set_xlabel(label("Final ratio", "-"))
-    ax.set_ylabel(label("Net battery consumption", "Wh/km"))
+    ax.set_ylabel(label("Consumption at the pack terminals", "Wh/km"))
     ax.set_title(f"Consumption against final ratio ({result['model']} model)")
     ax.grid(alpha=0.3)
     fig.legend(loc="outside right upper", fontsize=8)  # beside the axes: it never covers a curve
@@ -213,15 +275,27 @@ def format_text(result: dict[str, Any]) -> str:
     for name, c in result["cycles"].items():
         pts = c["points"]
         lines.append(f"{name} ({c['gear_strategy']} gears, {c['distance_km']:.2f} km): {c['note']}")
-        head = ("final ratio", "consumption [Wh/km]", "net [Wh]", "SOC end [%]", "cannot follow [s]")
+        head = ("final ratio", "at the terminals [Wh/km]", "terminals [Wh]", "internal (cells) [Wh/km]",
+                "internal loss [Wh]", "SOC end [%]", "cannot follow [s]", "")
         step = max(1, len(pts) // 10)
         shown = {id(p) for p in pts[::step]} | {id(pts[-1])}
-        picked = [p for p in pts if id(p) in shown or p["fr"] in (c.get("optimum_fr"), c.get("closest_fr"))]
+        picked = [p for p in pts if id(p) in shown or p.get("study_ratio")
+                  or p["fr"] in (c.get("optimum_fr"), c.get("closest_fr"))]
         if len(picked) < len(pts):
-            lines.append(f"  {len(picked)} of {len(pts)} ratios shown (every ratio is in sweep.csv / --json)")
-        lines.append("  " + "  ".join(head))
+            lines.append(f"  {len(picked)} of {len(pts)} ratios shown, the study's {' and '.join(map(str, STUDY_RATIOS))}"
+                         " among them (every ratio is in sweep.csv / --json)")
+        lines.append("  " + "  ".join(head).rstrip())
         for p in picked:
-            cells = (f"{p['fr']:.3f}", f"{p['consumption_wh_per_km']:.1f}", f"{p['energy_battery_net_wh']:.1f}",
-                     f"{100 * p['soc_end']:.2f}", f"{p['infeasible_s']:.0f}")
-            lines.append("  " + "  ".join(x.rjust(len(h)) for x, h in zip(cells, head)))
+            marks = []
+            if p["fr"] == c.get("optimum_fr"):
+                marks.append("optimum, at the grid's edge" if c.get("optimum_on_edge") else "optimum")
+            if p.get("study_ratio"):
+                marks.append("the study's axle")
+            if not p["comparable"]:
+                marks.append(f"{NOT_COMPARABLE} (does not follow the trace, {p['distance_deficit_m']:.0f} m short)")
+            cells = (f"{p['fr']:.3f}", f"{p['consumption_wh_per_km']:.1f}", f"{p['energy_battery_terminal_net_wh']:.1f}",
+                     f"{p['consumption_internal_wh_per_km']:.1f}", f"{p['energy_battery_internal_loss_wh']:.1f}",
+                     f"{100 * p['soc_end']:.2f}", f"{p['infeasible_s']:.0f}", "; ".join(marks))
+            lines.append(("  " + "  ".join(x.rjust(len(h)) for x, h in zip(cells[:-1], head[:-1]))
+                          + "  " + cells[-1]).rstrip())
     return "\n".join(lines)
