@@ -178,8 +178,8 @@ def test_grade_runs_same_across_reruns_and_local_pool(van_params):
     assert a["runs"] == b["runs"] == c["runs"]
     assert [r["profile"] for r in a["runs"]] == [0, 0, 1, 1, 2, 2, 3, 3]
     sv = a["savings"][0]["saving_wh"]
-    e0 = np.array([r["energy_battery_net_wh"] for r in a["runs"] if r["fr"] == 4.3])
-    e1 = np.array([r["energy_battery_net_wh"] for r in a["runs"] if r["fr"] == 3.54])
+    e0 = np.array([r["energy_battery_terminal_net_wh"] for r in a["runs"] if r["fr"] == 4.3])
+    e1 = np.array([r["energy_battery_terminal_net_wh"] for r in a["runs"] if r["fr"] == 3.54])
     assert sv["mean"] == pytest.approx(np.mean(e0 - e1), rel=1e-12)
     assert sv["std"] == pytest.approx(np.std(e0 - e1, ddof=1), rel=1e-12)
 

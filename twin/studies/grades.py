@@ -18,7 +18,8 @@ in profile order, so a profile set depends only on its arguments):
   chosen RMS grade, with an offset that makes the net climb over the cycle exactly the requested
   height (`net_climb_m` below: the height the backward model's grade force lifts the van).
 
-Energies: net battery energy (cells, E i) and consumption per km of the trace. A graded cycle is
+Energies: the net energy at the pack terminals (what a meter reads; the savings are of it), with the
+cells' net energy (E i) beside it, and the consumption at the terminals per km. A graded cycle is
 harder than the flat one; where the van cannot follow it the energy is that of the capped torque,
 and the result counts those runs.
 """
@@ -42,7 +43,7 @@ from twin.studies import DEFAULT_SCENE, check_model, describe, new_figure, rows_
 
 GENERATORS = ("paper", "smooth")
 OUTPUT_FILES = ("grades.csv", "grades.json", "grades.png", "grade_profile.png")
-CSV_COLUMNS = ("profile", "fr", "energy_battery_net_wh", "consumption_wh_per_km", "infeasible_s", "soc_end",
+CSV_COLUMNS = ("profile", "fr", "energy_battery_terminal_net_wh", "energy_battery_net_wh", "consumption_wh_per_km", "infeasible_s", "soc_end",
                "net_climb_m")
 MAX_ANGLE_RAD = math.pi / 4.0  # grade 1 (100 %): the steepest a Cycle accepts
 SMOOTH_MAX_GRADE = 0.25  # the smooth generator clips its grade to +/- 25 %
@@ -192,6 +193,7 @@ def _run_profiles(model: str, params: VehicleParams, cycle: Cycle, final_ratios:
         for fr, p in zip(final_ratios, per_fr):
             s = run_model(model, p, cyc, gear_strategy, scene).summary
             rows.append({"profile": first_profile + j, "fr": float(fr),
+                         "energy_battery_terminal_net_wh": float(s["energy_battery_terminal_net_wh"]),
                          "energy_battery_net_wh": float(s["energy_battery_net_wh"]),
                          "consumption_wh_per_km": float(s["consumption_wh_per_km"]),
                          "infeasible_s": float(s["trace"]["infeasible_s"]), "soc_end": float(s["soc_end"]),
@@ -249,7 +251,8 @@ def run_grades(params: VehicleParams, cycle: Cycle, final_ratios: Sequence[float
     flat = {}
     for fr in frs:
         s = run_model(model, params.with_final_ratio(fr), flat_cycle, gear_strategy, scene).summary
-        flat[f"{fr:g}"] = {"fr": fr, "energy_battery_net_wh": s["energy_battery_net_wh"],
+        flat[f"{fr:g}"] = {"fr": fr, "energy_battery_terminal_net_wh": s["energy_battery_terminal_net_wh"],
+                           "energy_battery_net_wh": s["energy_battery_net_wh"],
                            "consumption_wh_per_km": s["consumption_wh_per_km"],
                            "infeasible_s": s["trace"]["infeasible_s"], "gear_strategy": s.get("gear_strategy")}
     by_fr = {fr: [r for r in rows if r["fr"] == fr] for fr in frs}
@@ -260,17 +263,18 @@ def run_grades(params: VehicleParams, cycle: Cycle, final_ratios: Sequence[float
         flat_inf = flat[f"{fr:g}"]["infeasible_s"]
         per_ratio.append({
             "fr": fr,
+            "energy_battery_terminal_net_wh": describe(r["energy_battery_terminal_net_wh"] for r in rr),
             "energy_battery_net_wh": describe(r["energy_battery_net_wh"] for r in rr),
             "consumption_wh_per_km": describe(r["consumption_wh_per_km"] for r in rr),
             "runs_infeasible": int((inf > 0).sum()),
             "runs_more_infeasible_than_flat": int((inf > flat_inf).sum()),
             "infeasible_s": describe(inf),
         })
-    base = np.array([r["energy_battery_net_wh"] for r in by_fr[frs[0]]])
+    base = np.array([r["energy_battery_terminal_net_wh"] for r in by_fr[frs[0]]])  # savings: at the terminals
     base_inf = np.array([r["infeasible_s"] for r in by_fr[frs[0]]])
     savings = []
     for fr in frs[1:]:
-        e = np.array([r["energy_battery_net_wh"] for r in by_fr[fr]])
+        e = np.array([r["energy_battery_terminal_net_wh"] for r in by_fr[fr]])
         inf = np.array([r["infeasible_s"] for r in by_fr[fr]])
         d = base - e
         savings.append({"fr": fr, "vs_fr": frs[0], "saving_wh": describe(d), "saving_pct": describe(100.0 * d / base),
@@ -306,14 +310,15 @@ def figure(result: dict[str, Any]):  # noqa: ANN201
     ncols = 2 if len(frs) > 1 else 1
     fig, axes = new_figure(1, ncols, height_in=3.8)
     ax = axes[0]
-    energies = {fr: np.array([r["energy_battery_net_wh"] for r in result["runs"] if r["fr"] == fr]) for fr in frs}
+    energies = {fr: np.array([r["energy_battery_terminal_net_wh"] for r in result["runs"] if r["fr"] == fr])
+                for fr in frs}
     allv = np.concatenate(list(energies.values()))
     bins = np.linspace(allv.min(), allv.max(), 25) if allv.max() > allv.min() else 10
     for k, fr in enumerate(frs):
         ax.hist(energies[fr] / 1000.0, bins=bins / 1000.0 if not isinstance(bins, int) else bins, alpha=0.55,
                 color=f"C{k}", label=f"final ratio {fr:g} (mean {energies[fr].mean():.0f} Wh)")
-        ax.axvline(result["flat"][f"{fr:g}"]["energy_battery_net_wh"] / 1000.0, color=f"C{k}", ls="--", lw=1)
-    ax.set_xlabel(label("Net battery energy per cycle", "kWh"))
+        ax.axvline(result["flat"][f"{fr:g}"]["energy_battery_terminal_net_wh"] / 1000.0, color=f"C{k}", ls="--", lw=1)
+    ax.set_xlabel(label("Net energy at the pack terminals per cycle", "kWh"))
     ax.set_ylabel(label("Profiles", "-"))
     ax.set_title(f"{result['cycle']}, {result['profiles']} {result['generator']} grade profiles (dashed: flat)")
     ax.legend(fontsize=8)
@@ -378,14 +383,15 @@ def format_text(result: dict[str, Any]) -> str:
              f"{ps['net_climb_m']['mean']:.0f} m mean "
              f"({ps['net_climb_m']['min']:.0f}..{ps['net_climb_m']['max']:.0f}), "
              f"mean grade {ps['mean_grade_pct']:.2f} %",
-             "net battery energy per run: mean, std, min, max [Wh]; consumption [Wh/km]; the flat road [Wh]",
+             "net energy at the pack terminals per run: mean, std, min, max [Wh]; consumption at the terminals "
+             "[Wh/km]; the flat road [Wh]",
              f"{'final ratio':>11} {'mean [Wh]':>9} {'std [Wh]':>8} {'min [Wh]':>8} {'max [Wh]':>8} {'[Wh/km]':>7} "
              f"{'flat [Wh]':>9} {'runs behind trace':>17} {'worse than flat':>15}"]
     for r in result["per_ratio"]:
-        e, c = r["energy_battery_net_wh"], r["consumption_wh_per_km"]
+        e, c = r["energy_battery_terminal_net_wh"], r["consumption_wh_per_km"]
         fl = result["flat"][f"{r['fr']:g}"]
         lines.append(f"{r['fr']:11.3f} {e['mean']:9.1f} {e['std']:8.1f} {e['min']:8.1f} {e['max']:8.1f} "
-                     f"{c['mean']:7.1f} {fl['energy_battery_net_wh']:9.1f} {r['runs_infeasible']:>11d}/{e['n']:<5d} "
+                     f"{c['mean']:7.1f} {fl['energy_battery_terminal_net_wh']:9.1f} {r['runs_infeasible']:>11d}/{e['n']:<5d} "
                      f"{r['runs_more_infeasible_than_flat']:>15d}")
     for s in result["savings"]:
         w, p = s["saving_wh"], s["saving_pct"]
