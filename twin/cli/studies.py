@@ -1,4 +1,4 @@
-"""The study commands: `twin sweep | grades | steady | topspeed | range | report`.
+"""The study commands: `twin answer | sweep | grades | steady | topspeed | range | report`.
 
 Handlers are thin: check every input and every output path first (so bad input writes nothing), run
 the study (`twin.studies.*`), print a table or one JSON object, write the files. The studies take a
@@ -12,7 +12,8 @@ import argparse
 from collections.abc import Sequence
 from typing import Any
 
-from twin.cli.common import add_vehicle_options, check_outputs, emit, finite_number, int_at_least, load_params_for
+from twin.cli.common import (add_vehicle_options, check_outputs, emit, finite_number, int_at_least, load_params_for,
+                             write_file_output)
 from twin import wltc
 from twin.errors import TwinInputError
 from twin.limits import MAX_PROFILES, MAX_REPETITIONS, MAX_SPEED_KMH, MAX_SPEEDS
@@ -202,6 +203,35 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_answer(args: argparse.Namespace) -> int:
+    """The study's question and the twin's answer: the saving of 3.54 over 4.3 per cycle, both models."""
+    from twin.io import claim_output, to_json
+    from twin.studies import answer as study
+
+    params = load_params_for(args)
+    if args.fr_spec is not None:
+        raise TwinInputError("twin answer compares the study's ratios 4.3 and 3.54; --fr does not apply "
+                             "(use --set for other parameters)")
+    names = [c.name for c in _cycles(args.cycle, params, args)]
+    models = ["backward", "forward"] if args.model == "both" else [args.model]
+    for m in models:
+        from twin.studies import check_model
+
+        check_model(m)
+    target = claim_output(args.out, flag="--out", folder=False, force=args.force) if args.out else None
+    ex = _executor(args, "local", "answer") if "forward" in models or args.dask or args.workers else None
+    try:
+        result = study.run_answer(params, names, models, scene=args.scene, executor=ex)
+    finally:
+        if ex is not None:
+            ex.close()
+    md = study.format_markdown(result)
+    print(to_json(result) if args.json else md if args.markdown else study.format_text(result))
+    if target is not None:
+        write_file_output(args, target, md, "the answer (Markdown)")
+    return 0
+
+
 # ----------------------------------------------------------------------------------------------- parser
 
 
@@ -249,6 +279,23 @@ def register(subparsers: Any) -> None:
                                   epilog=f"example: {epilog}", conflict_handler="resolve")
         add_vehicle_options(p)
         return p
+
+    p = add("answer", "the study's question answered: saving of 3.54 over 4.3 per cycle, both models",
+            "twin answer --model backward")
+    _fr_option(p, "4.3 and 3.54")
+    p.add_argument("--cycle", default="nedc,wltc1,wltc2,wltc3b",
+                   help="comma list of cycles (default nedc,wltc1,wltc2,wltc3b)")
+    from twin.studies import DEFAULT_SCENE
+
+    p.add_argument("--model", choices=("both", "backward", "forward"), default="both",
+                   help="both (default), backward (quasi-static, a second) or forward (MuJoCo)")
+    p.add_argument("--scene", default=DEFAULT_SCENE, help=f"MJCF scene of the forward model (default {DEFAULT_SCENE})")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    p.add_argument("--markdown", action="store_true", help="print the table as Markdown (docs/ANSWER.md)")
+    p.add_argument("--out", metavar="FILE", help="also write the Markdown table to FILE")
+    p.add_argument("--force", action="store_true", help="overwrite an existing FILE")
+    _executor_opts(p)
+    p.set_defaults(func=cmd_answer)
 
     p = add("sweep", "consumption against final ratio per cycle (Fig. 7) and the best ratio",
             "twin sweep --fr 3.0:5.0:0.05 --cycle nedc,wltc2,wltc3b --json")
