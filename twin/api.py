@@ -3,7 +3,16 @@
     >>> import twin
     >>> p = twin.load_vehicle(overrides=["driveline.final_drive_ratio=3.54"])
     >>> res = twin.run("scenes/dyno.xml", "nedc", p, model="forward")[0]
-    >>> res.summary["consumption_wh_per_km"], res.timeseries.head()
+    >>> res.summary["consumption_wh_per_km"], res.timeseries.head()   # consumption at the pack terminals
+
+The studies return pandas DataFrames, one row per point, with the study's own result (optima,
+statistics, savings) in ``DataFrame.attrs["result"]``:
+
+    >>> twin.sweep(["nedc", "wltc2"], "3.0:5.0:0.05")          # Fig. 7
+    >>> twin.grades("wltc3b", [4.3, 3.54], n_profiles=10)      # Fig. 12, one row per run
+    >>> twin.steady([60, 90], [4.3, 3.54]); twin.topspeed([4.3, 3.54]); twin.range("wltc3b", [4.3])
+    >>> twin.compare("nedc")                                   # forward vs backward, causes
+    >>> twin.answer(models=["backward"])                       # the study's question, one row per cycle
 """
 
 from __future__ import annotations
@@ -108,3 +117,112 @@ def difference(a: dict[str, Any], b: dict[str, Any]) -> dict[str, Any]:
             out[k] = vb - va
     return out
 
+
+
+# ----------------------------------------------------------------------------------------------- studies
+# Each study as a DataFrame (pandas imported on first use); the study's whole result dict is in
+# `df.attrs["result"]` (optima, statistics, savings), so a script needs nothing of the CLI.
+
+
+def _frame(rows: list[dict[str, Any]], result: dict[str, Any]):  # noqa: ANN202 - pandas.DataFrame
+    import pandas as pd
+
+    df = pd.DataFrame(rows)
+    df.attrs["result"] = result
+    return df
+
+
+def _cycle(c: Cycle | str) -> Cycle:
+    return c if isinstance(c, Cycle) else load_cycle(c)
+
+
+def _ratios(final_ratios: Any) -> list[float]:
+    if isinstance(final_ratios, str):
+        from twin.studies import parse_ratios
+
+        return parse_ratios(final_ratios)
+    return [float(x) for x in np.atleast_1d(final_ratios)]
+
+
+def sweep(cycles: Any = ("nedc", "wltc2", "wltc3b"), final_ratios: Any = "3.0:5.0:0.05",
+          params: VehicleParams | None = None, model: str = "backward", **kw: Any):  # noqa: ANN201
+    """Consumption against the final ratio (Fig. 7): one row per (cycle, ratio), as `twin sweep`.
+
+    `cycles`: names, Cycles or a comma list; `final_ratios`: a list or 'START:STOP:STEP'; `kw` go to
+    `twin.studies.sweep.run_sweep` (gear_strategy, scene, executor). attrs["result"]["cycles"][name] holds
+    each cycle's optimum.
+    """
+    from twin.studies import sweep as study
+
+    names = cycles.split(",") if isinstance(cycles, str) else list(cycles)
+    res = study.run_sweep(params or load_vehicle(), [_cycle(c) for c in names], _ratios(final_ratios), model=model,
+                          **kw)
+    return _frame(study.csv_rows(res), res)
+
+
+def grades(cycle: Cycle | str = "wltc3b", final_ratios: Any = (4.3, 3.54), n_profiles: int = 80, seed: int = 1,
+           generator: str = "paper", params: VehicleParams | None = None, model: str = "backward",
+           **kw: Any):  # noqa: ANN201
+    """The random road-grade study (Fig. 12): one row per (profile, ratio); attrs["result"] has the
+    statistics per ratio and the savings against the first ratio (`twin.studies.grades.run_grades`)."""
+    from twin.studies import grades as study
+
+    res = study.run_grades(params or load_vehicle(), _cycle(cycle), _ratios(final_ratios), n_profiles, seed,
+                           generator, model=model, **kw)
+    return _frame(res["runs"], res)
+
+
+def steady(speeds_kmh: Any = (20, 40, 60, 80, 90, 100, 110), final_ratios: Any = (4.3, 3.54),
+           params: VehicleParams | None = None, model: str = "backward", **kw: Any):  # noqa: ANN201
+    """One minute at constant speed in every gear (Fig. 13, 15): one row per (ratio, speed, gear)."""
+    from twin.studies import steady as study
+
+    res = study.run_steady(params or load_vehicle(), [float(v) for v in np.atleast_1d(speeds_kmh)],
+                           _ratios(final_ratios), model=model, **kw)
+    return _frame(res["points"], res)
+
+
+def topspeed(final_ratios: Any = (4.3, 3.54), params: VehicleParams | None = None, model: str = "backward",
+             **kw: Any):  # noqa: ANN201
+    """Top speed per gear, road load and dyno unloaded (Fig. 8): one row per (ratio, gear);
+    attrs["result"]["max"] has the best gear per ratio."""
+    from twin.studies import topspeed as study
+
+    res = study.run_topspeed(params or load_vehicle(), _ratios(final_ratios), model=model, **kw)
+    return _frame(res["gears"], res)
+
+
+def range_test(cycle: Cycle | str = "wltc3b", final_ratios: Any = (4.3,), params: VehicleParams | None = None,
+               model: str = "backward", **kw: Any):  # noqa: ANN201
+    """Range from full charge repeating a cycle (`twin range`): one row per ratio (its repetitions are in
+    attrs["result"]["results"][k]["repetitions"]). Also importable as `twin.range`."""
+    from twin.studies import range_test as study
+
+    res = study.run_ranges(params or load_vehicle(), _cycle(cycle), _ratios(final_ratios), model=model, **kw)
+    return _frame([{k: v for k, v in r.items() if k != "repetitions"} for r in res["results"]], res)
+
+
+def compare(cycle: Cycle | str = "nedc", params: VehicleParams | None = None, scene: str = "dyno",
+            **kw: Any):  # noqa: ANN201
+    """Forward against backward on one cycle (`twin compare`): one row per cause of the difference;
+    attrs["result"] has both summaries and the chain of energies (its aligned series left out)."""
+    from twin.studies import compare as study
+
+    res = study.run_compare(params or load_vehicle(), _cycle(cycle), scene, **kw)
+    return _frame(res["attribution"], {k: v for k, v in res.items() if k != "series"})
+
+
+def answer(params: VehicleParams | None = None, models: Any = ("backward", "forward"), **kw: Any):  # noqa: ANN201
+    """The study's question (`twin answer`): one row per cycle, the saving of 3.54 over 4.3 at the pack
+    terminals per model (columns `<model>_saving_wh`, `<model>_saving_pct`, ...) beside the study's."""
+    from twin.studies import answer as study
+
+    res = study.run_answer(params or load_vehicle(), models=list(models), **kw)
+    rows = []
+    for r in res["rows"]:
+        row: dict[str, Any] = {"cycle": r["cycle"], "study_saving_wh": (r["study"] or {}).get("saving_wh"),
+                               "study_saving_pct": (r["study"] or {}).get("saving_pct")}
+        for m in res["models"]:
+            row.update({f"{m}_{k}": v for k, v in r[m].items() if not isinstance(v, dict)})
+        rows.append(row)
+    return _frame(rows, res)

@@ -268,6 +268,42 @@ def save_figure(fig: Any, path: str | os.PathLike[str]) -> None:
 # ----------------------------------------------------------------------------------------------- run folders
 
 
+COMMAND_LINE: list[str] | None = None
+"""The command line of this process's `twin` command (set by `twin.cli.main`; None from Python)."""
+
+
+def provenance(params: Any = None) -> dict[str, Any]:
+    """Where a result comes from: versions, command line, vehicle, UTC time (summary.json's ``provenance``).
+
+    Kept apart from the run's figures (the golden results compare `RunResult.summary`, which has none of it).
+    """
+    import datetime
+    import platform
+    import shlex
+    from importlib import metadata
+
+    import numpy as np
+
+    from twin import __version__
+
+    def version(dist: str) -> str | None:
+        try:
+            return metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            return None
+
+    cmd = COMMAND_LINE
+    return {
+        "twin_version": __version__,
+        "mujoco_version": version("mujoco"),
+        "numpy_version": np.__version__,
+        "python_version": platform.python_version(),
+        "command": shlex.join(cmd) if cmd is not None else None,
+        "vehicle": getattr(params, "name", None),
+        "utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+    }
+
+
 def write_run_dir(out_dir: str | os.PathLike[str], results: Sequence[Any], params: Any) -> list[Path]:
     """Write timeseries CSV, summary JSON, effective parameters, plots and extra files of each result.
 
@@ -289,7 +325,7 @@ def write_run_dir(out_dir: str | os.PathLike[str], results: Sequence[Any], param
         d = out if len(results) == 1 else out / res.summary["model"]
         d.mkdir(parents=True, exist_ok=True)
         write_text(d / "timeseries.csv", res.timeseries.to_csv(index=False, float_format="%.6g"))
-        write_text(d / "summary.json", to_json(res.summary) + "\n")
+        write_text(d / "summary.json", to_json({**res.summary, "provenance": provenance(res.params or params)}) + "\n")
         write_params(d, res.params or params)
         title = f"{res.summary['model']} - {res.summary['cycle']} - final ratio {res.summary['final_ratio']:g}"
         for name, make in (("speed.png", plots.speed_figure), ("power.png", plots.power_figure),

@@ -104,9 +104,14 @@ def test_steady_topspeed_range_json(capsys):
 
 def test_report_html(capsys, tmp_path):
     path = tmp_path / "report.html"
-    code, out, _ = run_cli(capsys, "report", "--out", str(path), "--profiles", "10")
+    code, out, _ = run_cli(capsys, "report", "--out", str(path), "--profiles", "10", "--forward-profiles", "2")
     assert code == 0 and path.is_file()
     page = path.read_text(encoding="utf-8")
+    # issue 18: the answer first (both models, the study beside them), the grade study by both models
+    assert page.index('<h2 id="answer">The answer</h2>') < page.index("Where the twin differs")
+    assert "twin, backward model" in page and "twin, forward model" in page and "+10.76 Wh (+2.81 %)" in page
+    assert "backward, the first 2" in page and "forward, the first 2" in page
+    assert "the study&#x27;s axle" in page and "on the grid&#x27;s edge" in page
     for fig in ("fig7", "fig8", "fig10", "fig11", "fig12", "fig13", "fig14", "fig15"):
         assert f'<img id="{fig}"' in page, fig
     assert page.count("data:image/png;base64,") >= 8 and 'src="http' not in page  # self-contained

@@ -26,7 +26,7 @@ import sys
 
 from twin import __version__
 from twin.cli import check, compare, cycles, render, run, studies
-from twin.cli import calibrate, coastdown, dyno_setting, validate
+from twin.cli import calibrate, coastdown, dyno_setting, model, validate
 from twin.cli.common import (  # the exit statuses live with the helpers every command imports
     EXIT_ENDED_EARLY, EXIT_INPUT, EXIT_OK, EXIT_PIPE, EXIT_SIGINT, EXIT_SIGTERM, EXIT_SIMULATION, EXIT_SYSTEM,
     TwinParser)
@@ -57,6 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
     coastdown.register(sub)
     calibrate.register(sub)
     dyno_setting.register(sub)
+    model.register(sub)
     return parser
 
 
@@ -79,6 +80,9 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError:  # not the main thread (main called from a thread): leave SIGTERM alone
         pass
     parser = build_parser()
+    from twin import io as twin_io
+
+    twin_io.COMMAND_LINE = ["twin", *(sys.argv[1:] if argv is None else argv)]  # summary.json's provenance
     try:
         args = parser.parse_args(argv)
         if not getattr(args, "func", None):

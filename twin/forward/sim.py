@@ -310,7 +310,7 @@ def read_scene_spec(scene_path: str | Path) -> tuple[mujoco.MjSpec, Path]:
 
 
 def build_model(scene_path: str | Path, params: VehicleParams, *, physics_only: bool = False,
-                ) -> tuple[mujoco.MjModel, SceneInfo]:
+                keep_spec: list | None = None) -> tuple[mujoco.MjModel, SceneInfo]:
     """Load a scene, overwrite every number that has its home in the parameters, compile it.
 
     Args:
@@ -320,6 +320,8 @@ def build_model(scene_path: str | Path, params: VehicleParams, *, physics_only: 
         physics_only: compile the physics model the forward run steps: the same bodies, joints,
             masses, inertias, tendons, equalities, actuator and options, without what only the eye
             needs (geoms, sites, cameras, lights, sensors). False: the full scene, for rendering.
+        keep_spec: a list to which the edited and compiled full-scene `MjSpec` is appended
+            (`export_mjcf` writes it as MJCF).
 
     Returns:
         The compiled model and what was put into it.
@@ -416,6 +418,8 @@ def build_model(scene_path: str | Path, params: VehicleParams, *, physics_only: 
         model = spec.compile()
     except ValueError as exc:
         raise TwinInputError(f"scene '{scene}' does not compile: {_first_line(exc)}") from None
+    if keep_spec is not None:
+        keep_spec.append(spec)
     if physics_only:
         model = _compile_physics_only(spec, model)
 
@@ -863,3 +867,28 @@ class DynoSim:
         self._eq_active[e] = True
         self._gear = gear
         return energy
+
+
+EXPORT_NOTE = """ Written by `twin model --export`: the scene {scene} with every number of the parameter file
+     applied and the compiled model's options (time step {dt:g} s, the integrator and the solver of the scene).
+     Open it with: python -m mujoco.viewer --mjcf FILE.xml
+     The forward run steps the same bodies, joints, masses, inertias, tendons, equalities and options
+     without the geoms, sites, cameras and lights; after compiling, it also replaces the couplings'
+     inverse weights (dof_invweight0, tendon_invweight0) by those of the coupled system
+     (twin.forward.sim.rescale_coupling_weights), a compiled field MJCF cannot express. """
+
+
+def export_mjcf(scene_path: str | Path, params: VehicleParams) -> str:
+    """The MJCF of the model the forward run steps: the scene with the parameters applied (as
+    `build_model` applies them), written back by MuJoCo (`MjSpec.to_xml`) with a comment on what the
+    run does beyond it. The text is checked: it compiles again, with the same options."""
+    kept: list = []
+    model, info = build_model(scene_path, params, keep_spec=kept)
+    xml = kept[0].to_xml()
+    head, sep, rest = xml.partition("<mujoco")
+    note = EXPORT_NOTE.format(scene=info.path.name, dt=info.timestep_s)
+    xml = f"{head}<!--{note}-->\n{sep}{rest}"
+    again = mujoco.MjModel.from_xml_string(xml)
+    if again.opt.timestep != model.opt.timestep or again.opt.integrator != model.opt.integrator:
+        raise RuntimeError("the exported MJCF does not keep the compiled model's options")
+    return xml

@@ -2,8 +2,10 @@
 
 Figures 7, 8, 10, 11, 12, 13, 14 (model part), 15 of the study (shared/reference/paper.md), each with
 the twin's numbers beside the numbers the study states, and a plain list of where the twin differs
-and why. Plots are embedded as base64 PNG, so the file stands alone. Everything is computed with the
-backward model from the parameter set given (by default the shipped GMTA-E1 data).
+and why. Plots are embedded as base64 PNG, so the file stands alone. The page opens with the answer
+(`twin.studies.answer`: both models); the studies are computed with the backward model from the
+parameter set given (by default the shipped GMTA-E1 data), the grade study also with the forward
+model on its first profiles. Every energy is net at the pack terminals unless named otherwise.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from twin import __version__
 from twin.backward import run_backward
 from twin.config import StudyFigures, VehicleParams, load_study_figures
 from twin.cycles import load_cycle
-from twin.studies import grades, lab_cycles, range_test, steady, sweep, topspeed
+from twin.studies import answer, grades, lab_cycles, range_test, steady, sweep, topspeed
 from twin.units import J_TO_WH
 
 CYCLES = ("nedc", "wltc2", "wltc3b")
@@ -381,9 +383,35 @@ def _study_fit_html(sf: dict[str, Any], pairs: dict[str, Any], paper: StudyFigur
               "models/van/study_fit.yaml</code> prints the table.</p>")
 
 
+FORWARD_PROFILES = 8
+"""Grade profiles the forward model drives in the report (the first of the backward model's set, same seed)."""
+
+
+def _grades_both(gr: dict[str, Any], gr_b: dict[str, Any] | None, gr_f: dict[str, Any] | None) -> str:
+    """The grade study's saving by both models, side by side (the forward one on the first profiles)."""
+    def row(what: str, g: dict[str, Any]) -> list[Any]:
+        sv = g["savings"][0]
+        return [what, g["profiles"], sv["saving_wh"]["mean"], sv["saving_pct"]["mean"], sv["saving_wh"]["std"],
+                f"{sv['pairs_saving']}/{sv['pairs']}",
+                f"{g['per_ratio'][0]['runs_infeasible']} / {g['per_ratio'][1]['runs_infeasible']}"]
+
+    rows = [row("backward, every profile", gr)]
+    rows += [row(f"backward, the first {g['profiles']}", g) for g in (gr_b,) if g is not None]
+    rows += [row(f"forward, the first {g['profiles']}", g) for g in (gr_f,) if g is not None]
+    return ("<p>Saving of 3.54 against 4.3 on the same grade profiles, both models (net energy at the pack "
+            "terminals):</p>"
+            + _table(["model, profiles", "profiles", "mean saving [Wh]", "mean saving [%]", "std [Wh]",
+                      "pairs where 3.54 saves", "runs behind the trace, 4.3 / 3.54"], rows))
+
+
 def build_report(params: VehicleParams, profiles: int = 80, seed: int = 1, gear_strategy: str | None = None,
-                 sweep_ratios: Sequence[float] | None = None) -> tuple[str, dict[str, Any]]:
+                 sweep_ratios: Sequence[float] | None = None,
+                 forward_profiles: int = FORWARD_PROFILES) -> tuple[str, dict[str, Any]]:
     """Run every study and lay out the page.
+
+    The page opens with the answer (`twin.studies.answer`, both models); the grade study shows the
+    forward model's saving on the first `forward_profiles` profiles beside the backward model's
+    (0: backward only).
 
     Returns:
         (HTML text, the numbers shown, as a JSON-friendly dict).
@@ -399,20 +427,39 @@ def build_report(params: VehicleParams, profiles: int = 80, seed: int = 1, gear_
     rng = range_test.run_ranges(params, w3, RATIOS, gear_strategy=gear_strategy)
     diffs = _differences(pairs, sw, top, st, gr, params)
     paper = load_study_figures(params)
+    ans = answer.run_answer(params)
+    n_fwd = min(int(forward_profiles), profiles)
+    gr_b = gr_f = None
+    if n_fwd > 0:
+        gr_b = grades.run_grades(params, w3, RATIOS, n_fwd, seed, "paper", gear_strategy=gear_strategy)
+        gr_f = grades.run_grades(params, w3, RATIOS, n_fwd, seed, "paper", model="forward", gear_strategy=gear_strategy)
 
     parts: list[str] = []
     add = parts.append
+    add(answer.format_html(ans))
     add("<h2>Where the twin differs from the study, and why</h2><ul>"
         + "".join(f"<li>{_inline(d)}</li>" for d in diffs) + "</ul>")
 
     # Fig. 7
     add("<h2>Fig. 7 &mdash; consumption against the final ratio</h2>")
-    add(_img("fig7", sweep.figure(sw), "Fig. 7: net battery consumption against final ratio; hollow markers: the "
-             "van cannot follow the trace"))
+    add(_img("fig7", sweep.figure(sw), "Fig. 7: consumption at the pack terminals against final ratio; hollow "
+             "markers: the van falls behind the trace as at every ratio nearby; crosses: not comparable"))
     add("<p>The study (Sec. 5.2): except for WLTC-2, lower final ratios give lower consumption.</p>")
-    add(_table(["cycle", "optimum (feasible)", "closest ratio", "seconds behind there", "note"],
-               [[CYCLE_LABEL[c], sw["cycles"][c]["optimum_fr"], sw["cycles"][c].get("closest_fr"),
-                 sw["cycles"][c].get("closest_infeasible_s"), sw["cycles"][c]["note"]] for c in CYCLES]))
+    add(_table(["cycle", "optimum", "on the grid's edge", "closest ratio", "seconds behind there", "note"],
+               [[CYCLE_LABEL[c], sw["cycles"][c]["optimum_fr"],
+                 "yes: the best ratio may lie beyond" if sw["cycles"][c].get("optimum_on_edge") else "no",
+                 sw["cycles"][c].get("closest_fr"), sw["cycles"][c].get("closest_infeasible_s"),
+                 sw["cycles"][c]["note"]] for c in CYCLES]))
+    add(_table(["cycle", "final ratio", "at the terminals [Wh/km]", "internal (cells) [Wh/km]", "internal loss [Wh]",
+                "cannot follow [s]", ""],
+               [[CYCLE_LABEL[c], p["fr"], p["consumption_wh_per_km"], p["consumption_internal_wh_per_km"],
+                 p["energy_battery_internal_loss_wh"], p["infeasible_s"],
+                 "; ".join(([f"optimum{', at the grid edge' if sw['cycles'][c].get('optimum_on_edge') else ''}"]
+                            if p["fr"] == sw["cycles"][c]["optimum_fr"] else [])
+                           + (["the study's axle"] if p["study_ratio"] else [])
+                           + ([sweep.NOT_COMPARABLE] if not p["comparable"] else []))]
+                for c in CYCLES for p in sw["cycles"][c]["points"]
+                if p["study_ratio"] or p["fr"] == sw["cycles"][c]["optimum_fr"] or not p["comparable"]]))
 
     # Fig. 8
     add("<h2>Fig. 8 &mdash; top speed per gear, and gradability</h2>")
@@ -449,6 +496,7 @@ def build_report(params: VehicleParams, profiles: int = 80, seed: int = 1, gear_
                  r["consumption_wh_per_km"]["mean"], f"{r['runs_infeasible']}/{gr['profiles']}"]
                 for r in gr["per_ratio"]]))
     n_grade = paper.grade_profiles_per_ratio
+    add(_grades_both(gr, gr_b, gr_f))
     add(f"<p>The study (Sec. 7.2): {2 * n_grade} runs, {n_grade} per ratio; lower energy with the 3.5 ratio than "
         "with 4.3.</p>")
 
@@ -516,16 +564,21 @@ th, td {{ border: 1px solid #bbb; padding: 3px 8px; text-align: right; }} th {{ 
 li {{ margin: 0.4em 0; }}
 </style></head><body>
 <h1>{html.escape(title)}</h1>
-<p>twin {html.escape(__version__)}, backward (quasi-static) model; study: <em>Influence of the Final Ratio on the
+<p>twin {html.escape(__version__)}, backward (quasi-static) model, the forward (MuJoCo) model beside it in the
+answer, the grade study and the lab cycles; study: <em>Influence of the Final Ratio on the
 Consumption of an Electric Vehicle under Conditions of Standardized Driving Cycles</em>. Mass
-{params.vehicle.mass_kg:g} kg, peak motor power {params.motor.peak_power_w / 1000:.2f} kW; energies are net battery
-energy (cells) in Fig. 7 and 12, at the pack terminals (what a meter reads) in Fig. 13, 14 and 15.</p>
+{params.vehicle.mass_kg:g} kg, peak motor power {params.motor.peak_power_w / 1000:.2f} kW; every energy and
+consumption is net at the pack terminals (what a meter reads); the cells' energy and the pack's internal loss are
+named as such where shown.</p>
 {''.join(parts)}
 </body></html>
 """
     numbers = {"sweep": {c: {k: v for k, v in sw["cycles"][c].items() if k != "points"} for c in CYCLES},
                "topspeed": top["max"], "cycles": pairs,
-               "grades": {"per_ratio": gr["per_ratio"], "savings": gr["savings"]},
+               "grades": {"per_ratio": gr["per_ratio"], "savings": gr["savings"],
+                          "first_profiles": {m: {"profiles": g["profiles"], "savings": g["savings"]}
+                                             for m, g in (("backward", gr_b), ("forward", gr_f)) if g is not None}},
+               "answer": ans,
                "steady_best": st["best"],
                "range": [{k: v for k, v in r.items() if k != "repetitions"} for r in rng["results"]],
                "differences": diffs, "paper": _figures_json(paper),
