@@ -92,7 +92,14 @@ def motor_loss_map(p: VehicleParams) -> motor.MotorMap:
     """The drive's loss map: the map file (`motor.loss_source: map`) or the loss model on the map grid."""
     if p.motor.loss_source == "model":
         return model_motor_map(p.motor.loss_model, p.motor.map_grid)
-    return load_motor_map(p.motor_map_path)
+    path = p.motor_map_path
+    if not path.is_file():
+        raise TwinInputError(
+            f"the parameters name the motor loss map '{p.motor.map_file}' (motor.map_file), looked for as '{path}' "
+            f"(relative to the parameter file's folder '{Path(p.base_dir).resolve()}'), and it does not exist: put "
+            "the map beside the parameter file (`twin examples` copies both), make it with "
+            "models/van/make_motor_map.py, or pass --set motor.loss_source=model")
+    return load_motor_map(path)
 
 
 def build_components(p: VehicleParams) -> Components:

@@ -1,7 +1,7 @@
 # GMTA-E1 electric van: every physical number of the twin has its one home here.
 # SI units, the unit is in every key. Provenance of each value: models/van/README.md.
-# "T1" = Table 1 of the study (shared/reference/paper.md); "chosen" = not in the study, chosen for
-# physical consistency (reason in the README).
+# "T1" = Table 1 of the study, "paper" = its text (both restated in models/van/README.md, "Reference facts
+# cited"); "chosen" = not in the study, chosen for physical consistency (reason in the README).
 schema_version: 1
 name: gmta_e1
 

@@ -1,4 +1,4 @@
-# The figures the study (shared/reference/paper.md) publishes about the GMTA-E1, one home each.
+# The figures the study (models/van/README.md, "Reference facts cited") publishes about the GMTA-E1, one home each.
 # No model reads them: `twin check`, `twin topspeed`, `twin steady` and `twin report` set the twin's own
 # results beside them. params.yaml names this file (stated.figures_file). Every entry is
 # {value, source}; the source is the figure, table or section of the paper. Units are in the keys;

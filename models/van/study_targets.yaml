@@ -1,4 +1,4 @@
-# The study's figures (shared/reference/paper.md) as scalar targets for `twin calibrate --targets`.
+# The study's figures (models/van/README.md, "Reference facts cited") as scalar targets for `twin calibrate --targets`.
 # The numbers live in study_figures.yaml (one home each; `figure:` names the entry and key); this file
 # adds what each figure means for the twin (kind and conditions), the uncertainty `sigma` it can be held
 # to, and why. `not_used` lists every other figure of study_figures.yaml and why it is no target.

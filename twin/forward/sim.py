@@ -875,7 +875,8 @@ EXPORT_NOTE = """ Written by `twin model --export`: the scene {scene} with every
      The forward run steps the same bodies, joints, masses, inertias, tendons, equalities and options
      without the geoms, sites, cameras and lights; after compiling, it also replaces the couplings'
      inverse weights (dof_invweight0, tendon_invweight0) by those of the coupled system
-     (twin.forward.sim.rescale_coupling_weights), a compiled field MJCF cannot express. """
+     (twin.forward.sim.rescale_coupling_weights), a compiled field MJCF cannot express. MuJoCo writes
+     the numbers with 6 significant digits: the forward run uses them unrounded (5e-6 relative at most). """
 
 
 def export_mjcf(scene_path: str | Path, params: VehicleParams) -> str:
