@@ -2,7 +2,7 @@
 
     python benchmarks/cycle_table.py [--models backward,forward] [--markdown]
 
-Prints battery energy, Wh/km, SOC at the end, seconds the van cannot follow the trace, and for the
+Prints the net energy at the pack terminals and per km (the one consumption), the cells' net energy, SOC at the end, seconds the van cannot follow the trace, and for the
 forward model the trace metrics (RMS error, time outside the GTR 15 band, IWR, RMSSE).
 """
 
@@ -23,7 +23,7 @@ def main() -> None:
     ap.add_argument("--scene", default="scenes/dyno.xml")
     args = ap.parse_args()
     base = twin.load_vehicle()
-    head = ("| cycle | fr | model | battery net [Wh] | Wh/km | SOC end [%] | distance [km] | cannot follow [s] "
+    head = ("| cycle | fr | model | terminals net [Wh] | Wh/km | cells net [Wh] | SOC end [%] | distance [km] | cannot follow [s] "
             "| behind max [km/h] | RMS err [km/h] | outside band [s] | IWR [%] | RMSSE [km/h] |")
     print(head)
     print("|" + "|".join(["---"] * (head.count("|") - 1)) + "|")
@@ -41,8 +41,8 @@ def main() -> None:
                     extra = [f"{tr['rmse_kmh']:.2f}", f"{tr['time_outside_tolerance_s']:.1f}", f"{dq['IWR_pct']:.2f}",
                              f"{dq['RMSSE_kmh']:.2f}"]
                 tr = s["trace"]
-                print(f"| {name} | {fr:g} | {model} | {s['energy_battery_net_wh']:.1f} | {s['consumption_wh_per_km']:.1f} | "
-                      f"{100 * s['soc_end']:.2f} | {s['distance_km']:.3f} | {tr['infeasible_s']:.0f} | "
+                print(f"| {name} | {fr:g} | {model} | {s['energy_battery_terminal_net_wh']:.1f} | "
+                      f"{s['consumption_wh_per_km']:.1f} | {s['energy_battery_net_wh']:.1f} | {100 * s['soc_end']:.2f} | {s['distance_km']:.3f} | {tr['infeasible_s']:.0f} | "
                       f"{tr['max_behind_kmh']:.1f} | " + " | ".join(extra) + " |")
 
 

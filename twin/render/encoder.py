@@ -28,10 +28,13 @@ class _FFmpeg:
         rate = str(Fraction(fps).limit_denominator(1001))
         cmd = [imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-hide_banner", "-loglevel", "error", "-f", "rawvideo",
                "-pix_fmt", "rgb24", "-s", f"{width}x{height}", "-r", rate, "-i", "-", "-an", "-c:v", codec]
+        peak = preset.max_kbps(width, height, fps)
         if codec == "libx264":
             cmd += ["-preset", preset.x264_preset, "-crf", str(preset.crf)]
+            if peak is not None:  # constant quality up to a peak rate (x264's VBV over a 2-s buffer)
+                cmd += ["-maxrate", f"{peak}k", "-bufsize", f"{2 * peak}k"]
         else:
-            cmd += ["-b:v", f"{max(1, int(width * height * fps * 0.1 / 1000))}k"]
+            cmd += ["-b:v", f"{peak if peak is not None else max(1, int(width * height * fps * 0.1 / 1000))}k"]
         cmd += ["-pix_fmt", "yuv420p", "-movflags", "+faststart", "-f", "mp4", path]
         self._err = tempfile.TemporaryFile()
         self._proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=self._err,

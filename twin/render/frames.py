@@ -38,6 +38,9 @@ class QualityPreset:
         reflections: render reflective surfaces.
         crf: libx264 constant rate factor (lower = better, larger file).
         x264_preset: libx264 speed preset.
+        max_kbps_720p30: the encoder's peak bit rate at 1280x720 and 30 fps (x264's VBV, `-maxrate`,
+            over a 2-s buffer), scaled with pixels per second for other sizes and frame rates; None: the
+            CRF alone decides (`max_kbps`).
     """
 
     name: str
@@ -47,6 +50,13 @@ class QualityPreset:
     reflections: bool
     crf: int
     x264_preset: str
+    max_kbps_720p30: int | None = None
+
+    def max_kbps(self, width: int, height: int, fps: float) -> int | None:
+        """The peak bit rate for this frame size and rate [kbit/s] (None: uncapped)."""
+        if self.max_kbps_720p30 is None:
+            return None
+        return max(100, int(round(self.max_kbps_720p30 * width * height * fps / (1280 * 720 * 30.0))))
 
 
 QUALITY_PRESETS: dict[str, QualityPreset] = {
@@ -55,8 +65,10 @@ QUALITY_PRESETS: dict[str, QualityPreset] = {
     # cost ~1.6x and the costs multiply (~3x together). Draft encodes with x264 "ultrafast": on two
     # cores the encoder takes its CPU from llvmpipe; "veryfast" cost ~15 % of the draft frame rate
     # at 1280x720 but makes files ~3x smaller. Final is render-bound, so it uses "veryfast".
+    # Draft's peak rate keeps a 2-minute 720p30 video under 15 MB: 850 kbit/s x 120 s = 12.8 MB, plus the
+    # MP4's few kB (docs/RENDER.md, "File size"); uncapped, "ultrafast" at CRF 23 wrote 51 MB for the NEDC.
     "draft": QualityPreset("draft", offsamples=0, shadows=False, shadowsize_px=1024, reflections=False, crf=23,
-                           x264_preset="ultrafast"),
+                           x264_preset="ultrafast", max_kbps_720p30=850),
     "final": QualityPreset("final", offsamples=2, shadows=True, shadowsize_px=2048, reflections=False, crf=21,
                            x264_preset="veryfast"),
 }

@@ -49,6 +49,15 @@ __all__ = [
 MIN_OVERLAY_SIZE = (480, 270)
 """Smallest frame (width, height) that gets overlays; below it the text would not be readable."""
 
+TEXT_PX_720P = 21.0
+"""Font size (em) of the panels' values at 1280x720, in pixels; the sizes scale with the frame."""
+
+SMALL_PX_720P = 19.0
+"""Font size (em) of the smallest overlay text (labels, ticks, legends) at 1280x720, in pixels: DejaVu
+Sans has a cap height of 0.73 em, so 19 px gives capitals and digits 13-14 px tall, at least 12 px of
+rows at least half covered, readable over every shipped camera (tests/integration/test_render_legibility.py
+measures it on rendered frames)."""
+
 SPEED_PAST_S = 45.0
 """Seconds of cycle left of the cursor in the scrolling speed plot."""
 
@@ -73,9 +82,9 @@ _PT_PER_PX = 72.0 / _DPI
 
 # colours (RGB 0-255)
 _PANEL_RGB = (14, 18, 24)
-_PANEL_ALPHA = 0.64
+_PANEL_ALPHA = 0.84  # dark enough that text keeps a 4.5:1 contrast over a white background
 _TEXT = (236, 238, 240)
-_DIM = (160, 168, 178)
+_DIM = (184, 190, 198)
 _ACTUAL = (255, 150, 30)
 _OUTSIDE = (255, 60, 60)
 _REFERENCE = (235, 235, 235)
@@ -408,7 +417,7 @@ class _SpeedStrip:
                 if labels[j] != labels[j - 1] and labels[j]:
                     ax.axvline(tt[j], color=_hex(_CURSOR), lw=1.0, alpha=0.6, ls="--")
                     ax.text(tt[j], 0.97, f" {labels[j]}", transform=trans, color=_hex(_CURSOR), ha="left", va="top",
-                            fontsize=0.82 * self.font_px * _PT_PER_PX, family="DejaVu Sans")
+                            fontsize=self.small_px * _PT_PER_PX, family="DejaVu Sans")
         if tt.size:
             ax.fill_between(tt, self.lo[sl], self.hi[sl], color=_hex(_BAND), alpha=0.38, lw=0, zorder=2)
             ax.plot(tt, self.v_ref[sl], color=_hex(_REFERENCE), lw=1.1, zorder=3)
@@ -514,12 +523,12 @@ class Overlay:
         self.signals = signals
         self.times = np.asarray(frame_times_s, dtype=float)
         u = min(width / 1280.0, height / 720.0)
-        self.font_px = max(9.0, 15.0 * u)
-        self.small_px = max(8.0, 12.0 * u)
+        self.font_px = max(9.0, TEXT_PX_720P * u)
+        self.small_px = max(8.0, SMALL_PX_720P * u)
         self.margin = max(6, int(round(12 * u)))
         self.atlas = GlyphAtlas(self.font_px, bold=True)
         self.atlas_big = GlyphAtlas(2.4 * self.font_px, bold=True)
-        self.atlas_small = GlyphAtlas(0.82 * self.font_px)  # the speed strip's time labels
+        self.atlas_small = GlyphAtlas(self.small_px)  # the speed strip's time labels
         self._frame_values()
         self._layout(components is not None)
         self._render_static(components)
@@ -616,19 +625,20 @@ class Overlay:
         for b in self._panels:
             fig.patches.append(FancyBboxPatch(
                 (b.x0 / W, 1.0 - b.y1 / H), b.w / W, b.h / H, boxstyle=f"round,pad=0,rounding_size={0.006}",
-                transform=fig.transFigure, facecolor=_hex(_PANEL_RGB), alpha=_PANEL_ALPHA, edgecolor="none"))
+                transform=fig.transFigure, facecolor=_hex(_PANEL_RGB), alpha=_PANEL_ALPHA, edgecolor="none",
+                zorder=-1))  # below the axes (zorder 0): a panel drawn over them hid their tick labels
         # state panel: title and labels (values are drawn per frame)
         b = self.info
         m = self.margin
         title = fig.text((b.x0 + m) / W, 1.0 - (b.y0 + 0.5 * m) / H, self.signals.title, color=_hex(_DIM),
                          fontsize=fs, family="DejaVu Sans", ha="left", va="top")
-        _fit(title, canvas, b.w - 2 * m)
+        _fit(title, canvas, b.w - 2 * m, min_pt=fs)  # too long: cut with an ellipsis, never smaller
         y_rows = b.y0 + int(0.5 * m) + int(round(1.35 * self.small_px)) + int(0.4 * m)
         self.info_rows = [y_rows + i * self.row_h for i in range(6)]
         labels = ("time", "speed", "gear", "SOC", "battery", "motor")
         for yr, lab in zip(self.info_rows, labels, strict=True):
             fig.text((b.x0 + m) / W, 1.0 - (yr + 0.5 * self.atlas.cell_h) / H, lab, color=_hex(_DIM),
-                     fontsize=fsl * 0.9, family="DejaVu Sans", ha="left", va="center")
+                     fontsize=fsl, family="DejaVu Sans", ha="left", va="center")
         self.value_x = b.x0 + m + 8 * self.atlas.cell_w
         # speed panel
         sb, p, ov = self.speed, self.plot, self.overview
@@ -646,7 +656,7 @@ class Overlay:
             for t in items:
                 t.remove()
             gap = 0.6 * size / _PT_PER_PX
-            if sum(widths) + gap * (len(widths) - 1) <= room or size <= 5.0:
+            if sum(widths) + gap * (len(widths) - 1) <= room or size * 0.9 < fs:  # never below the small size
                 break
             size *= 0.9
         x = x_leg
@@ -676,7 +686,7 @@ class Overlay:
         axg.set_xticks([])
         axg.yaxis.tick_right()
         axg.set_yticks([-4.0, -2.0, 0.0, 2.0, 4.0])
-        axg.tick_params(axis="y", colors=_hex(_DIM), labelsize=fs * 0.85, length=2, pad=1)
+        axg.tick_params(axis="y", colors=_hex(_DIM), labelsize=fs, length=2, pad=1)
         for sp in axg.spines.values():
             sp.set_color(_hex(_DIM))
             sp.set_alpha(0.5)
@@ -699,7 +709,7 @@ class Overlay:
                 if j > 0:
                     axo.axvline(sig.time_s[j], color=_hex(_CURSOR), lw=0.8, alpha=0.7)
                 if lab[j]:
-                    axo.text(sig.time_s[j], self.v_max * 0.95, " " + lab[j], color=_hex(_CURSOR), fontsize=fs * 0.85,
+                    axo.text(sig.time_s[j], self.v_max * 0.95, " " + lab[j], color=_hex(_CURSOR), fontsize=fs,
                              family="DejaVu Sans", ha="left", va="top")
         self.ov_a = ov.w / max(self.t_last - self.t_first, 1e-9)
         # motor map
@@ -721,8 +731,10 @@ class Overlay:
         fs = self.small_px * _PT_PER_PX
         mb, mp = self.map, self.map_plot
         m = self.margin
-        fig.text((mb.x0 + m) / W, 1.0 - (mb.y0 + 0.35 * m) / H, "motor operating point on the efficiency map",
-                 color=_hex(_TEXT), fontsize=fs, family="DejaVu Sans", ha="left", va="top")
+        title = fig.text((mb.x0 + m) / W, 1.0 - (mb.y0 + 0.35 * m) / H, "motor on its efficiency map",
+                         color=_hex(_TEXT), fontsize=fs, family="DejaVu Sans", ha="left", va="top")
+        # the efficiency readout ("η 81.9 %") takes the title line's right end
+        _fit(title, fig.canvas, mb.w - 3 * m - self.atlas.width("η 00.0 %"), min_pt=fs)
         ax = _axes_px(fig, mp.x0, mp.y0, mp.x1, mp.y1, H)
         motor, motor_map = components.params.motor, components.motor_map
         w_max = motor.max_speed_rad_s * 1.04
@@ -748,7 +760,7 @@ class Overlay:
         cs = ax.contour(S * rpm, T, eta, levels=[0.7, 0.8, 0.85, 0.88], colors="white", linewidths=0.6, alpha=0.8)
         from matplotlib import patheffects
 
-        for lab in ax.clabel(cs, fmt=lambda x: f"{100 * x:.0f}%", fontsize=fs * 0.8, inline=True, colors="white"):
+        for lab in ax.clabel(cs, fmt=lambda x: f"{100 * x:.0f}%", fontsize=fs, inline=True, colors="white"):
             lab.set_path_effects([patheffects.withStroke(linewidth=2.0, foreground="black")])  # legible on light fills
         del cf
         ax.plot(ws * rpm, env_hi, color="white", lw=1.2)
@@ -756,9 +768,9 @@ class Overlay:
         ax.axhline(0.0, color=_hex(_DIM), lw=0.6)
         ax.set_xlim(0.0, w_max * rpm)
         ax.set_ylim(t_lo, t_hi)
-        ax.set_xlabel("motor speed [rpm]", color=_hex(_TEXT), fontsize=fs * 0.95, labelpad=1)
-        ax.set_ylabel("torque [N m]", color=_hex(_TEXT), fontsize=fs * 0.95, labelpad=0)
-        ax.tick_params(colors=_hex(_DIM), labelsize=fs * 0.9, length=2, pad=1)
+        ax.set_xlabel("motor speed [rpm]", color=_hex(_TEXT), fontsize=fs, labelpad=1)
+        ax.set_ylabel("torque [N m]", color=_hex(_TEXT), fontsize=fs, labelpad=0)
+        ax.tick_params(colors=_hex(_DIM), labelsize=fs, length=2, pad=1)
         for sp in ax.spines.values():
             sp.set_color(_hex(_DIM))
             sp.set_alpha(0.5)
