@@ -49,7 +49,7 @@ def _line_heights(text_mask: np.ndarray) -> list[int]:
 
 @pytest.fixture(scope="module")
 def frames(van_params):  # noqa: ANN001, ANN201
-    """A 20 s forward run, its overlay and one rendered frame per camera (with and without overlays)."""
+    """A 20 s forward run with two phases, its overlay and one rendered frame per camera."""
     from twin.forward import run_forward
     from twin.forward.sim import build_model
     from twin.render.scene import camera_names
@@ -57,7 +57,8 @@ def frames(van_params):  # noqa: ANN001, ANN201
 
     t = np.array([0.0, 2.0, 9.0, 14.0, 19.0, 20.0])
     v = np.array([0.0, 0.0, 40.0, 40.0, 0.0, 0.0]) / 3.6
-    result = run_forward(van_params, Cycle("ramp", t, v), "dyno")
+    phase = ("low", "low", "low", "high", "high", "high")  # a phase change: the speed strip labels it
+    result = run_forward(van_params, Cycle("ramp", t, v, phase=phase), "dyno")
     record = render.RunRecord.from_result(result, van_params)
     t_s = 12.0
     overlay = _overlay_for(record, van_params, *SIZE, np.array([t_s]))

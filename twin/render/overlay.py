@@ -417,7 +417,7 @@ class _SpeedStrip:
                 if labels[j] != labels[j - 1] and labels[j]:
                     ax.axvline(tt[j], color=_hex(_CURSOR), lw=1.0, alpha=0.6, ls="--")
                     ax.text(tt[j], 0.97, f" {labels[j]}", transform=trans, color=_hex(_CURSOR), ha="left", va="top",
-                            fontsize=self.small_px * _PT_PER_PX, family="DejaVu Sans")
+                            fontsize=self.font_px * _PT_PER_PX, family="DejaVu Sans")  # the small size
         if tt.size:
             ax.fill_between(tt, self.lo[sl], self.hi[sl], color=_hex(_BAND), alpha=0.38, lw=0, zorder=2)
             ax.plot(tt, self.v_ref[sl], color=_hex(_REFERENCE), lw=1.1, zorder=3)

@@ -1,6 +1,7 @@
 """`twin compare`: the forward and backward models on one cycle, and where their difference comes from.
 
-The difference in net battery energy, forward minus backward, is split into causes by a chain of
+The difference in the cells' net energy (E i, the internal energy: the audit's quantity), forward minus
+backward, is split into causes by a chain of
 backward runs, each changing one thing towards the forward run, so that the rows add up to the total
 exactly (a telescoping sum):
 
@@ -141,12 +142,16 @@ def format_text(res: dict[str, Any]) -> str:
     """The attribution table."""
     f, b = res["forward"], res["backward"]
     lines = [f"{res['cycle']}, final ratio {res['final_ratio']:g}",
-             f"  backward: {b['energy_battery_net_wh']:9.1f} Wh  {b['consumption_wh_per_km']:6.1f} Wh/km  "
-             f"({b['distance_km']:.3f} km)",
-             f"  forward:  {f['energy_battery_net_wh']:9.1f} Wh  {f['consumption_wh_per_km']:6.1f} Wh/km  "
-             f"({f['distance_km']:.3f} km)",
-             f"  difference forward - backward: {res['difference_wh']:+.1f} Wh ({res['difference_pct']:+.2f} %)",
-             "  attribution:"]
+             "            at the terminals         internal (cells)",
+             f"  backward: {b['energy_battery_terminal_net_wh']:9.1f} Wh {b['consumption_wh_per_km']:6.1f} Wh/km  "
+             f"{b['energy_battery_net_wh']:9.1f} Wh  ({b['distance_km']:.3f} km)",
+             f"  forward:  {f['energy_battery_terminal_net_wh']:9.1f} Wh {f['consumption_wh_per_km']:6.1f} Wh/km  "
+             f"{f['energy_battery_net_wh']:9.1f} Wh  ({f['distance_km']:.3f} km)",
+             f"  difference forward - backward at the terminals: "
+             f"{f['energy_battery_terminal_net_wh'] - b['energy_battery_terminal_net_wh']:+.1f} Wh",
+             f"  difference forward - backward, internal (cells): {res['difference_wh']:+.1f} Wh "
+             f"({res['difference_pct']:+.2f} %)",
+             "  attribution of the internal (cell) difference:"]
     for r in res["attribution"]:
         lines.append(f"    {r['cause']:<50} {r['energy_wh']:+9.2f} Wh")
     lines.append(f"    {'sum':<50} {res['attribution_sum_wh']:+9.2f} Wh")
