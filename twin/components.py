@@ -95,10 +95,10 @@ def motor_loss_map(p: VehicleParams) -> motor.MotorMap:
     path = p.motor_map_path
     if not path.is_file():
         raise TwinInputError(
-            f"the parameters name the motor loss map '{p.motor.map_file}' (motor.map_file), looked for as '{path}' "
-            f"(relative to the parameter file's folder '{Path(p.base_dir).resolve()}'), and it does not exist: put "
-            "the map beside the parameter file (`twin examples` copies both), make it with "
-            "models/van/make_motor_map.py, or pass --set motor.loss_source=model")
+            f"motor map file '{p.motor.map_file}' (motor.map_file) does not exist: looked for '{path}' (relative to "
+            f"the parameter file's folder '{Path(p.base_dir).resolve()}'); put the map beside the parameter file "
+            "(`twin examples` copies both), make it with models/van/make_motor_map.py, or pass "
+            "--set motor.loss_source=model")
     return load_motor_map(path)
 
 

@@ -19,6 +19,7 @@ import json
 import math
 import os
 import shutil
+import sys
 import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -284,8 +285,6 @@ def provenance(params: Any = None) -> dict[str, Any]:
 
     import numpy as np
 
-    from twin import __version__
-
     def version(dist: str) -> str | None:
         try:
             return metadata.version(dist)
@@ -294,7 +293,7 @@ def provenance(params: Any = None) -> dict[str, Any]:
 
     cmd = COMMAND_LINE
     return {
-        "twin_version": __version__,
+        "twin_version": getattr(sys.modules.get("twin"), "__version__", None),  # imported first, always
         "mujoco_version": version("mujoco"),
         "numpy_version": np.__version__,
         "python_version": platform.python_version(),

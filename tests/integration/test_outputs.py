@@ -194,6 +194,8 @@ def test_a_saved_params_file_reloads_to_the_identical_run(capsys, tmp_path, monk
     assert code == 0, err
     a, b = (json.loads((d / "summary.json").read_text()) for d in (moved, tmp_path / "elsewhere" / "again"))
     a.pop("runtime_s"), b.pop("runtime_s")
+    pa, pb = a.pop("provenance"), b.pop("provenance")  # where and when each was made: their own
+    assert pa["command"] != pb["command"] and pa["twin_version"] == pb["twin_version"]
     assert a == b and a["final_ratio"] == 3.54
     assert (moved / "timeseries.csv").read_bytes() == (tmp_path / "elsewhere" / "again" / "timeseries.csv").read_bytes()
     assert (moved / "params.yaml").read_text() == (tmp_path / "elsewhere" / "again" / "params.yaml").read_text()

@@ -65,10 +65,10 @@ QUALITY_PRESETS: dict[str, QualityPreset] = {
     # cost ~1.6x and the costs multiply (~3x together). Draft encodes with x264 "ultrafast": on two
     # cores the encoder takes its CPU from llvmpipe; "veryfast" cost ~15 % of the draft frame rate
     # at 1280x720 but makes files ~3x smaller. Final is render-bound, so it uses "veryfast".
-    # Draft's peak rate keeps a 2-minute 720p30 video under 15 MB: 850 kbit/s x 120 s = 12.8 MB, plus the
+    # Draft's peak rate keeps a 2-minute 720p30 video under 15 MB: 750 kbit/s x 120 s = 11.3 MB, plus the
     # MP4's few kB (docs/RENDER.md, "File size"); uncapped, "ultrafast" at CRF 23 wrote 51 MB for the NEDC.
     "draft": QualityPreset("draft", offsamples=0, shadows=False, shadowsize_px=1024, reflections=False, crf=23,
-                           x264_preset="ultrafast", max_kbps_720p30=850),
+                           x264_preset="ultrafast", max_kbps_720p30=750),
     "final": QualityPreset("final", offsamples=2, shadows=True, shadowsize_px=2048, reflections=False, crf=21,
                            x264_preset="veryfast"),
 }
