@@ -227,10 +227,10 @@ def figure(result: dict[str, Any], marks: Sequence[float] = (4.3, 3.54)):  # noq
         ax.plot(fr[ok], cons[ok], "o", color=color, ms=4)
         ax.plot(fr[~ok & ~slower], cons[~ok & ~slower], "o", mfc="none", color=color, ms=4)
         ax.plot(fr[slower], cons[slower], "x", color=color, ms=5)
-        if slower.any():  # the first and last ratio that is not comparable, named on the plot
-            for j in sorted({int(np.flatnonzero(slower)[0]), int(np.flatnonzero(slower)[-1])}):
-                ax.annotate(NOT_COMPARABLE, (fr[j], cons[j]), xytext=(3, -9), textcoords="offset points",
-                            fontsize=7, color=color)
+        if slower.any():  # the first ratio that is not comparable, named on the plot
+            j = int(np.flatnonzero(slower)[0])
+            ax.annotate(NOT_COMPARABLE, (fr[j], cons[j]), xytext=(3, -9), textcoords="offset points", fontsize=7,
+                        color=color)
         if c["optimum_fr"] is not None:
             ax.plot([c["optimum_fr"]], [c["optimum_consumption_wh_per_km"]], "*", color=color, ms=12)
             if c.get("optimum_on_edge"):
@@ -247,7 +247,7 @@ def figure(result: dict[str, Any], marks: Sequence[float] = (4.3, 3.54)):  # noq
             "as at every ratio nearby")
     ax.plot([], [], "x", color="0.3", ms=5, label="not comparable: does not follow the trace\n"
             "(drives less, or slower)")
-    ax.plot([], [], "*", color="0.3", ms=10, label="optimum (among the ratios that follow)")
+    ax.plot([], [], "*", color="0.3", ms=10, label="optimum (least among the comparable ratios)")
     ax.set_xlabel(label("Final ratio", "-"))
     ax.set_ylabel(label("Consumption at the pack terminals", "Wh/km"))
     ax.set_title(f"Consumption against final ratio ({result['model']} model)")
