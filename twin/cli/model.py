@@ -84,7 +84,8 @@ def register(subparsers: Any) -> None:
                                           "the parameter file applied and the compiled model's options.",
                               epilog="example: twin model --export van_dyno.xml --fr 3.54")
     p.add_argument("--export", metavar="FILE.xml", help="the MJCF file to write (its folder must exist)")
-    p.add_argument("--scene", default=DEFAULT_SCENE, help=f"the scene, dyno or road or a path (default {DEFAULT_SCENE})")
+    p.add_argument("--scene", default=DEFAULT_SCENE,
+                   help=f"the scene, dyno or road or a path (default {DEFAULT_SCENE})")
     p.add_argument("--force", action="store_true", help="overwrite an existing file")
     add_vehicle_options(p)
     p.set_defaults(func=cmd_model)

@@ -366,8 +366,8 @@ def register(subparsers: Any) -> None:
     p.add_argument("--profiles", type=int_at_least(1, "--profiles", MAX_PROFILES), default=80,
                    help="grade profiles for Fig. 12 (default 80)")
     p.add_argument("--seed", type=int_at_least(0, "--seed"), default=1, help="seed of the grade profiles")
-    p.add_argument("--forward-profiles", dest="forward_profiles", type=int_at_least(0, "--forward-profiles", MAX_PROFILES),
-                   default=8, metavar="N", help="grade profiles the forward model drives beside the backward one "
+    p.add_argument("--forward-profiles", dest="forward_profiles",
+                   type=int_at_least(0, "--forward-profiles", MAX_PROFILES), default=8, metavar="N", help="grade profiles the forward model drives beside the backward one "
                    "(the first N of the set; default 8, 0 = backward only)")
     p.add_argument("--gears", metavar="STRATEGY", default=None, help="gear strategy (default: the parameter file's)")
     p.set_defaults(func=cmd_report)

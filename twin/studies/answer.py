@@ -130,7 +130,8 @@ def table_rows(result: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
         study = (f"{st['saving_wh']:+g} Wh ({st['saving_pct']:+g} %)" if st and st["saving_pct"] is not None
                  else f"{st['saving_wh']:+g} Wh" if st else "–")
         rows.append([r["label"], study] + [_cell(r[m]) for m in ms]
-                    + [f"{r[m]['4.3']['energy_terminal_wh']:.0f} → {r[m]['3.54']['energy_terminal_wh']:.0f}" for m in ms]
+                    + [f"{r[m]['4.3']['energy_terminal_wh']:.0f} → {r[m]['3.54']['energy_terminal_wh']:.0f}"
+                       for m in ms]
                     + ["; ".join(_off(r[m]) for m in ms)])
     return head, rows
 
@@ -140,8 +141,8 @@ def notes(result: dict[str, Any]) -> list[str]:
     lo, hi = result["study_range_pct"]
     out = [f"Saving = energy of 4.3 minus energy of 3.54 over one whole cycle, net at the pack terminals; per cent "
            f"of the 3.54 energy. The study states {lo:g} % to {hi:g} % overall (abstract, Sec. 8).",
-           f"{BEHIND} the van does not follow the whole trace at either axle, but both fall behind by the same distance "
-           f"(within {CLOSEST_DISTANCE_TOL_M:g} m): the energies compare.",
+           f"{BEHIND} the van does not follow the whole trace at either axle, but both fall behind by the same "
+           f"distance (within {CLOSEST_DISTANCE_TOL_M:g} m): the energies compare.",
            f"{NOT_COMPARABLE}: one axle drives less of the cycle than the other; its energy is that of a shorter "
            "drive."]
     internal = "; ".join(f"{r['label']} " + ", ".join(f"{m} {r[m]['saving_internal_wh']:+.1f} Wh" for m in

@@ -43,7 +43,8 @@ from twin.studies import DEFAULT_SCENE, check_model, describe, new_figure, rows_
 
 GENERATORS = ("paper", "smooth")
 OUTPUT_FILES = ("grades.csv", "grades.json", "grades.png", "grade_profile.png")
-CSV_COLUMNS = ("profile", "fr", "energy_battery_terminal_net_wh", "energy_battery_net_wh", "consumption_wh_per_km", "infeasible_s", "soc_end",
+CSV_COLUMNS = ("profile", "fr", "energy_battery_terminal_net_wh", "energy_battery_net_wh", "consumption_wh_per_km",
+               "infeasible_s", "soc_end",
                "net_climb_m")
 MAX_ANGLE_RAD = math.pi / 4.0  # grade 1 (100 %): the steepest a Cycle accepts
 SMOOTH_MAX_GRADE = 0.25  # the smooth generator clips its grade to +/- 25 %
@@ -391,7 +392,8 @@ def format_text(result: dict[str, Any]) -> str:
         e, c = r["energy_battery_terminal_net_wh"], r["consumption_wh_per_km"]
         fl = result["flat"][f"{r['fr']:g}"]
         lines.append(f"{r['fr']:11.3f} {e['mean']:9.1f} {e['std']:8.1f} {e['min']:8.1f} {e['max']:8.1f} "
-                     f"{c['mean']:7.1f} {fl['energy_battery_terminal_net_wh']:9.1f} {r['runs_infeasible']:>11d}/{e['n']:<5d} "
+                     f"{c['mean']:7.1f} {fl['energy_battery_terminal_net_wh']:9.1f} "
+                     f"{r['runs_infeasible']:>11d}/{e['n']:<5d} "
                      f"{r['runs_more_infeasible_than_flat']:>15d}")
     for s in result["savings"]:
         w, p = s["saving_wh"], s["saving_pct"]

@@ -490,7 +490,8 @@ def build_report(params: VehicleParams, profiles: int = 80, seed: int = 1, gear_
              "Fig. 11: one grade profile drawn as in the study (uniform between 0 and psi_max of eq. 8)"))
     add(_img("fig12", grades.figure(gr), f"Fig. 12: net energy at the pack terminals over {gr['profiles']} grade "
              "profiles, final ratios 4.3 and 3.54"))
-    add(_table(["final ratio", "terminals, mean [Wh]", "std [Wh]", "min [Wh]", "max [Wh]", "mean [Wh/km]", "runs behind trace"],
+    add(_table(["final ratio", "terminals, mean [Wh]", "std [Wh]", "min [Wh]", "max [Wh]", "mean [Wh/km]",
+                "runs behind trace"],
                [[r["fr"], r["energy_battery_terminal_net_wh"]["mean"], r["energy_battery_terminal_net_wh"]["std"],
                  r["energy_battery_terminal_net_wh"]["min"], r["energy_battery_terminal_net_wh"]["max"],
                  r["consumption_wh_per_km"]["mean"], f"{r['runs_infeasible']}/{gr['profiles']}"]

@@ -8,9 +8,10 @@ figure (its figure is that of a slower, shorter drive). Consumption is the net e
 pack terminals per km (what a meter reads); the cells' figure is in `consumption_internal_wh_per_km`.
 The study's two axles (`STUDY_RATIOS`, 4.3 and 3.54) are always swept, added to the grid where it
 misses them. The optimum of a cycle is the ratio with the least consumption among the feasible points;
-an optimum at the end of the grid is marked as such (`optimum_on_edge`: the best ratio may lie beyond); when no ratio lets the van follow the cycle there is
-no optimum (None), and the result says so and names the ratios that come closest (fewest seconds the
-van cannot follow; least consumption among those). A point that cannot be followed still carries the
+an optimum at the end of the grid is marked as such (`optimum_on_edge`: the best ratio may lie beyond).
+When no ratio lets the van follow the cycle, the optimum is taken among the ratios that drive it as well
+as any can (`optimum_basis` 'closest to the trace'), and the result names the ratio with the fewest
+seconds off the trace (`closest_fr`). A point that cannot be followed still carries the
 energy of the capped motor torque, which is *less* than following the trace would take: comparing
 such points by consumption alone would reward the ratio that falls furthest behind.
 
@@ -282,7 +283,8 @@ def format_text(result: dict[str, Any]) -> str:
         picked = [p for p in pts if id(p) in shown or p.get("study_ratio")
                   or p["fr"] in (c.get("optimum_fr"), c.get("closest_fr"))]
         if len(picked) < len(pts):
-            lines.append(f"  {len(picked)} of {len(pts)} ratios shown, the study's {' and '.join(map(str, STUDY_RATIOS))}"
+            axles = " and ".join(map(str, STUDY_RATIOS))
+            lines.append(f"  {len(picked)} of {len(pts)} ratios shown, the study's {axles}"
                          " among them (every ratio is in sweep.csv / --json)")
         lines.append("  " + "  ".join(head).rstrip())
         for p in picked:
@@ -293,7 +295,8 @@ def format_text(result: dict[str, Any]) -> str:
                 marks.append("the study's axle")
             if not p["comparable"]:
                 marks.append(f"{NOT_COMPARABLE} (does not follow the trace, {p['distance_deficit_m']:.0f} m short)")
-            cells = (f"{p['fr']:.3f}", f"{p['consumption_wh_per_km']:.1f}", f"{p['energy_battery_terminal_net_wh']:.1f}",
+            cells = (f"{p['fr']:.3f}", f"{p['consumption_wh_per_km']:.1f}",
+                     f"{p['energy_battery_terminal_net_wh']:.1f}",
                      f"{p['consumption_internal_wh_per_km']:.1f}", f"{p['energy_battery_internal_loss_wh']:.1f}",
                      f"{100 * p['soc_end']:.2f}", f"{p['infeasible_s']:.0f}", "; ".join(marks))
             lines.append(("  " + "  ".join(x.rjust(len(h)) for x, h in zip(cells[:-1], head[:-1]))
