@@ -56,10 +56,13 @@ def _sub(*argv: str, **kw) -> subprocess.Popen:  # noqa: ANN003
     (["calibrate", str(ROOT / "models/van/examples/measured_nedc.csv"), "--fit", "vehicle.mass_kg", "--out", "{p}"],
      "--out"),
     (["dyno-setting", "--target", "150,2,0.45", "--out", "{p}"], "--out"),
+    (["answer", "--model", "backward", "--out", "{p}"], "--out"),
+    (["model", "--export", "{p}"], "--export"),
+    (["examples", "--out", "{p}"], "--out"),
 ])
 def test_every_command_refuses_an_existing_target_and_an_empty_path(capsys, tmp_path, argv, flag) -> None:  # noqa: ANN001
-    target = tmp_path / "earlier"
-    if argv[0] in ("report", "coastdown", "calibrate", "dyno-setting"):  # commands that write one file
+    target = tmp_path / ("earlier.xml" if argv[0] == "model" else "earlier")  # an MJCF file must end in .xml
+    if argv[0] in ("report", "coastdown", "calibrate", "dyno-setting", "answer", "model"):  # one file
         target.write_text("<html>an earlier report</html>")
     else:
         target.mkdir()

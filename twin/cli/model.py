@@ -23,8 +23,10 @@ def cmd_model(args: argparse.Namespace) -> int:
     """Write the MJCF of the forward model: the scene with the parameters applied, the compiled options."""
     from twin.io import claim_output, write_text
 
-    if not args.export:
+    if args.export is None:
         raise TwinInputError("twin model needs --export FILE.xml (the MJCF the forward model steps)")
+    if not str(args.export).strip():
+        raise TwinInputError("--export needs a path")
     path = Path(args.export)
     if path.suffix.lower() != ".xml":
         raise TwinInputError(f"--export: {str(path)!r} must end in .xml (MuJoCo picks its decoder by the extension)")

@@ -219,7 +219,7 @@ def cmd_answer(args: argparse.Namespace) -> int:
         from twin.studies import check_model
 
         check_model(m)
-    target = claim_output(args.out, flag="--out", folder=False, force=args.force) if args.out else None
+    target = claim_output(args.out, flag="--out", folder=False, force=args.force) if args.out is not None else None
     ex = _executor(args, "local", "answer") if "forward" in models or args.dask or args.workers else None
     try:
         result = study.run_answer(params, names, models, scene=args.scene, executor=ex)
