@@ -26,6 +26,11 @@ _INSTALL_HINT = ("install Mesa's EGL (apt-get install libegl1 libgl1-mesa-dri) o
                  "and set MUJOCO_GL=osmesa)")
 
 
+MIN_PEAK_KBPS = 400
+"""The smallest peak rate a preset's cap scales down to [kbit/s]: below it small, slow clips (640x360 at
+10 fps would get 62 kbit/s) turn to blocks."""
+
+
 @dataclass(frozen=True)
 class QualityPreset:
     """Renderer settings of a quality preset.
@@ -56,7 +61,7 @@ class QualityPreset:
         """The peak bit rate for this frame size and rate [kbit/s] (None: uncapped)."""
         if self.max_kbps_720p30 is None:
             return None
-        return max(100, int(round(self.max_kbps_720p30 * width * height * fps / (1280 * 720 * 30.0))))
+        return max(MIN_PEAK_KBPS, int(round(self.max_kbps_720p30 * width * height * fps / (1280 * 720 * 30.0))))
 
 
 QUALITY_PRESETS: dict[str, QualityPreset] = {
