@@ -131,8 +131,13 @@ def test_summary_json_records_its_provenance_apart_from_the_figures(capsys, tmp_
     assert shlex.split(prov["command"]) == ["twin", *argv]
     assert re.fullmatch(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\+00:00", prov["utc"])
     # what the golden results compare (RunResult.summary) has none of it
-    direct = twin.run(None, "wltc1", model="backward")[0].summary
+    res = twin.run(None, "wltc1", model="backward")
+    direct = res[0].summary
     assert "provenance" not in direct
+    from twin.io import write_run_dir
+
+    (later,) = write_run_dir(tmp_path / "from_python", res, twin.load_vehicle())  # same process, after the CLI
+    assert json.loads((later / "summary.json").read_text(encoding="utf-8"))["provenance"]["command"] is None
     assert {k: v for k, v in s.items() if k not in ("provenance", "runtime_s")}.keys() <= set(direct) | {"ended_early"}
 
 

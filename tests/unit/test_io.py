@@ -29,7 +29,10 @@ def test_write_then_read_a_run_folder(backward_run, van_params, tmp_path) -> Non
     assert names == ["motor_map.csv", "params.yaml", "power.png", "soc.png", "speed.png", "study_figures.yaml",
                      "summary.json", "timeseries.csv"]
     res = backward_run[0]
-    assert read_summary(folder) == json.loads(to_json(res.summary))
+    saved = read_summary(folder)
+    prov = saved.pop("provenance")  # summary.json alone: the versions, command, vehicle and time of the write
+    assert saved == json.loads(to_json(res.summary))
+    assert prov["command"] is None and prov["vehicle"] == van_params.name  # written from Python, not the CLI
     table = pd.read_csv(folder / "timeseries.csv")
     assert len(table) == len(res.timeseries) == load_cycle("nedc").duration_s  # one row per 1-s interval
     assert list(table.columns) == list(res.timeseries.columns)

@@ -112,6 +112,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"twin: error: {exc.strerror or type(exc).__name__}{where}", file=sys.stderr)
         return EXIT_SYSTEM
     finally:
+        twin_io.COMMAND_LINE = None  # a later write from Python (same process) records no command
         release_outputs()
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
