@@ -20,9 +20,13 @@ _LAZY = {
     "load_vehicle": "twin.config",
     "load_cycle": "twin.cycles",
     "run_model": "twin.runs",
+    # the studies as DataFrames (twin.api)
+    **{name: "twin.api" for name in ("answer", "compare", "grades", "range_test", "steady", "sweep", "topspeed")},
+    "range": "twin.api:range_test",  # `twin.range`, as the CLI's `twin range`
 }
 
-__all__ = ["__version__", "load_cycle", "load_vehicle", "run", "run_backward", "run_model", "sweep_backward"]
+__all__ = ["__version__", "answer", "compare", "grades", "load_cycle", "load_vehicle", "range", "range_test", "run",
+           "run_backward", "run_model", "steady", "sweep", "sweep_backward", "topspeed"]
 
 
 #: old module paths kept for scripts: `twin.wltc.assigned_cycle(...)` after `import twin`, and
@@ -40,7 +44,8 @@ def __getattr__(name: str) -> Any:
         globals()[name] = value
         return value
     if name in _LAZY:
-        value = getattr(importlib.import_module(_LAZY[name]), name)
+        module, _, attr = _LAZY[name].partition(":")
+        value = getattr(importlib.import_module(module), attr or name)
         globals()[name] = value  # resolved once
         return value
     raise AttributeError(f"module 'twin' has no attribute {name!r}")

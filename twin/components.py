@@ -17,7 +17,7 @@ import numpy as np
 
 from twin import gears
 from twin.config import Battery, MotorLossModel, MotorMapGrid, VehicleParams
-from twin.errors import TwinInputError
+from twin.errors import TwinInputError, param
 from twin.physics import battery, driveline, motor, road_load, vehicle
 
 
@@ -92,7 +92,14 @@ def motor_loss_map(p: VehicleParams) -> motor.MotorMap:
     """The drive's loss map: the map file (`motor.loss_source: map`) or the loss model on the map grid."""
     if p.motor.loss_source == "model":
         return model_motor_map(p.motor.loss_model, p.motor.map_grid)
-    return load_motor_map(p.motor_map_path)
+    path = p.motor_map_path
+    if not path.is_file():
+        raise TwinInputError(
+            f"motor map file '{p.motor.map_file}' (motor.map_file) does not exist: looked for '{path}' (relative to "
+            f"the parameter file's folder '{Path(p.base_dir).resolve()}'); put the map beside the parameter file "
+            "(`twin examples` copies both), make it with models/van/make_motor_map.py, or pass "
+            f"{param('overrides')} motor.loss_source=model")
+    return load_motor_map(path)
 
 
 def build_components(p: VehicleParams) -> Components:

@@ -57,10 +57,13 @@ def _sub(*argv: str, **kw) -> subprocess.Popen:  # noqa: ANN003
     (["calibrate", str(ROOT / "models/van/examples/measured_nedc.csv"), "--fit", "vehicle.mass_kg", "--out", "{p}"],
      "--out"),
     (["dyno-setting", "--target", "150,2,0.45", "--out", "{p}"], "--out"),
+    (["answer", "--model", "backward", "--out", "{p}"], "--out"),
+    (["model", "--export", "{p}"], "--export"),
+    (["examples", "--out", "{p}"], "--out"),
 ])
 def test_every_command_refuses_an_existing_target_and_an_empty_path(capsys, tmp_path, argv, flag) -> None:  # noqa: ANN001
-    target = tmp_path / "earlier"
-    if argv[0] in ("report", "coastdown", "calibrate", "dyno-setting"):  # commands that write one file
+    target = tmp_path / ("earlier.xml" if argv[0] == "model" else "earlier")  # an MJCF file must end in .xml
+    if argv[0] in ("report", "coastdown", "calibrate", "dyno-setting", "answer", "model"):  # one file
         target.write_text("<html>an earlier report</html>")
     else:
         target.mkdir()
@@ -254,6 +257,8 @@ def test_a_saved_params_file_reloads_to_the_identical_run(capsys, tmp_path, monk
     assert code == 0, err
     a, b = (json.loads((d / "summary.json").read_text()) for d in (moved, tmp_path / "elsewhere" / "again"))
     a.pop("runtime_s"), b.pop("runtime_s")
+    pa, pb = a.pop("provenance"), b.pop("provenance")  # where and when each was made: their own
+    assert pa["command"] != pb["command"] and pa["twin_version"] == pb["twin_version"]
     assert a == b and a["final_ratio"] == 3.54
     assert (moved / "timeseries.csv").read_bytes() == (tmp_path / "elsewhere" / "again" / "timeseries.csv").read_bytes()
     assert (moved / "params.yaml").read_text() == (tmp_path / "elsewhere" / "again" / "params.yaml").read_text()

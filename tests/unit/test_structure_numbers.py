@@ -202,6 +202,10 @@ ALLOWED_CONSTANTS: dict[tuple[str, str], str] = {
     ("twin.view.replay", "PLAY_SPEEDS"): "user interface: the play speeds offered",
     ("twin.view.server", "FRAME_PERIOD_S"): "user interface: 60 frames per second",
     ("twin.view.server", "_START_TIMEOUT_S"): "infrastructure: how long the server may take to start",
+    ("twin.render.frames", "MIN_PEAK_KBPS"): "video: the lowest peak bit rate (below it small clips turn to blocks)",
+    ("twin.render.overlay", "SMALL_PX_720P"): "legibility: the overlay's small text height at 720p (the render test)",
+    ("twin.render.overlay", "TEXT_PX_720P"): "legibility: the overlay's text height at 720p (the render test)",
+    ("twin.studies.report", "FORWARD_PROFILES"): "run time: grade profiles the report's forward model drives",
     ("twin.cli.common", "HELP_WIDTH"): "layout: every --help example fits in 100 columns (issue 18)",
     ("twin.lab.calibration", "WORSE_SLACK_PCT"): "numerical: a change of the validation error under 0.005 points "
                                                  "is neither better nor worse",

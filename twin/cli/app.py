@@ -26,7 +26,7 @@ import sys
 
 from twin import __version__
 from twin.cli import check, compare, cycles, render, run, studies
-from twin.cli import calibrate, coastdown, dyno_setting, export, validate, view
+from twin.cli import calibrate, coastdown, dyno_setting, export, model, validate, view
 from twin.cli.common import (  # the exit statuses live with the helpers every command imports
     EXIT_ENDED_EARLY, EXIT_INPUT, EXIT_OK, EXIT_PIPE, EXIT_SIGINT, EXIT_SIGTERM, EXIT_SIMULATION, EXIT_SYSTEM,
     TwinParser)
@@ -58,6 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
     coastdown.register(sub)
     calibrate.register(sub)
     dyno_setting.register(sub)
+    model.register(sub)
     view.register(sub)
     export.register(sub)
     for command_parser in sub.choices.values():  # every command's errors name its flags (twin.cli.flags)
@@ -106,6 +107,9 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError:  # not the main thread (main called from a thread): leave SIGTERM alone
         pass
     parser = build_parser()
+    from twin import io as twin_io
+
+    twin_io.COMMAND_LINE = ["twin", *(sys.argv[1:] if argv is None else argv)]  # summary.json's provenance
     try:
         args = parser.parse_args(argv)
         if not getattr(args, "func", None):
@@ -136,6 +140,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"twin: error: {exc.strerror or type(exc).__name__}{where}", file=sys.stderr)
         return EXIT_SYSTEM
     finally:
+        twin_io.COMMAND_LINE = None  # a later write from Python (same process) records no command
         release_outputs()
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
