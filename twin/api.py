@@ -20,6 +20,8 @@ from __future__ import annotations
 import os
 from typing import Any
 
+import numpy as np
+
 from twin.config import VehicleParams, load_vehicle
 from twin.cycles import Cycle, load_cycle
 from twin.errors import TwinInputError

@@ -200,7 +200,59 @@ def clone(tmp_path_factory) -> dict:
     return {"dir": d, "env": env, "done": {}}
 
 
+def _serves(ex: Example) -> bool:
+    """The example starts a server that runs until stopped (`twin view`)."""
+    return ex.kind == "shell" and ex.text.split()[:2] == ["twin", "view"]
+
+
+def _run_server(ex: Example, clone: dict) -> subprocess.CompletedProcess:
+    """A server example as a user runs it: start it, wait for its 'serving ... on http://HOST:PORT/' line, fetch
+    the page (HTTP 200), stop it with Ctrl-C (SIGINT) and expect exit 130 with the port closed."""
+    import re
+    import signal
+    import socket
+    import threading
+    import urllib.request
+
+    p = subprocess.Popen(["bash", "-c", "exec " + ex.text], cwd=clone["dir"], env=clone["env"], text=True,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    lines: list[str] = []
+    ready = threading.Event()
+
+    def read() -> None:
+        for line in p.stdout:
+            lines.append(line)
+            if re.search(r"serving .* on http://", line):
+                ready.set()
+        ready.set()
+
+    threading.Thread(target=read, daemon=True).start()
+    try:
+        ready.wait(TIME_LIMIT_S)
+        m = next((re.search(r"http://([^/:]+):(\d+)/", ln) for ln in lines if "serving" in ln), None)
+        if m is None or p.poll() is not None:
+            p.kill()
+            out, err = p.communicate(timeout=30)
+            return subprocess.CompletedProcess(p.args, p.returncode if p.returncode else 1, "".join(lines), err)
+        with urllib.request.urlopen(f"http://127.0.0.1:{m.group(2)}/", timeout=60) as r:
+            status = r.status
+        p.send_signal(signal.SIGINT)
+        rc = p.wait(timeout=60)
+        err = p.stderr.read()
+        with socket.socket() as sock:
+            closed = sock.connect_ex(("127.0.0.1", int(m.group(2)))) != 0
+        ok = status == 200 and rc == 130 and closed
+        return subprocess.CompletedProcess(p.args, 0 if ok else 1, "".join(lines),
+                                           err + ("" if ok else f"\npage {status}, exit {rc}, port closed {closed}"))
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait(timeout=30)
+
+
 def _run(ex: Example, clone: dict) -> subprocess.CompletedProcess:
+    if _serves(ex):
+        return _run_server(ex, clone)
     if ex.kind == "python":
         argv = [sys.executable, "-c", ex.text]
     else:

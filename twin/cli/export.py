@@ -131,7 +131,8 @@ def _common(p: argparse.ArgumentParser) -> None:
 def register(subparsers: Any) -> None:
     """Add the `export` command (sub-command `pybamm`) and the `pybamm` command."""
     p = subparsers.add_parser("export", help="hand a saved run to another tool (pybamm: the pack's current per "
-                              "cell)", description="Hand a saved run to another tool.")
+                              "cell)", description="Hand a saved run to another tool.",
+                              epilog="example: twin export pybamm runs/w1 --out w1_cell.csv --dt 1")
     sub = p.add_subparsers(dest="target", metavar="TARGET", parser_class=type(p))
     q = sub.add_parser(
         "pybamm", help="the pack's current per cell as PyBaMM takes it (2-column CSV with # metadata)",

@@ -14,7 +14,7 @@ import sys
 from typing import Any
 
 from twin.cli import cycles as cli_cycles
-from twin.cli.common import add_vehicle_options, check_scene, finite_number, int_at_least, load_params_for
+from twin.cli.common import add_vehicle_options, check_scene, examples, finite_number, int_at_least, load_params_for
 from twin.errors import TwinInputError
 
 _RUN_ONLY = ("cycle", "downscale", "cap", "gears", "params", "fr", "progress")
@@ -90,10 +90,8 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
                     "address in a browser (over SSH: ssh -L PORT:127.0.0.1:PORT HOST, then http://127.0.0.1:PORT/ "
                     "on your machine). The server has no authentication: it listens on 127.0.0.1 unless --host "
                     "says otherwise.",
-        epilog="examples: twin view dyno --cycle wltc1 --fr 4.3\n"
-               "          twin view --run runs/nedc --port 8123\n"
-               "          twin view --run runs/w3 --at 1470 --paused",
-        formatter_class=argparse.RawDescriptionHelpFormatter)
+        epilog=examples("twin view dyno --cycle wltc1 --fr 4.3", "twin view --run runs/nedc --port 8123",
+                        "twin view --run runs/nedc --at 1065 --paused"))
     p.add_argument("scene", nargs="?", default=None,
                    help="MJCF scene: a shipped one by name (dyno, road) or a path; default dyno (with --run: the "
                         "scene recorded in the run)")
