@@ -398,17 +398,13 @@ def _study_fit_html(sf: dict[str, Any], pairs: dict[str, Any], paper: StudyFigur
               "models/van/study_fit.yaml</code> prints the table.</p>")
 
 
-BAND_CYCLES = ("nedc", "wltc1", "wltc2", "wltc3b")
-BAND_LABEL = {"nedc": "NEDC", "wltc1": "WLTC-1", "wltc2": "WLTC-2", "wltc3b": "WLTC-3b"}
-
-
 def map_band(params_by_map: dict[str, VehicleParams], gear_strategy: str | None = None) -> dict[str, Any]:
-    """The saving of 3.54 over 4.3 on NEDC, WLTC-1, WLTC-2 and WLTC-3b for each motor map, and its band across
-    the measured maps (`twin.studies.maps.band`), from the backward model."""
+    """The saving of 3.54 over 4.3 on the answer's cycles (`answer.CYCLES`: NEDC, WLTC-1, WLTC-2, WLTC-3b) for
+    each motor map, and its band across the measured maps (`twin.studies.maps.band`), from the backward model."""
     from twin.components import motor_loss_map
 
     first = next(iter(params_by_map.values()))
-    res = sweep.run_sweep_maps(params_by_map, [load_cycle(c) for c in BAND_CYCLES], study_ratios(first),
+    res = sweep.run_sweep_maps(params_by_map, [load_cycle(c) for c in answer.CYCLES], study_ratios(first),
                                gear_strategy=gear_strategy)
     return {**res["band"], "max_speed_rad_s": first.motor.max_speed_rad_s,
             "grid_top_speed_rad_s": {n: float(motor_loss_map(p).speed_rad_s[-1]) for n, p in params_by_map.items()}}
@@ -417,7 +413,7 @@ def map_band(params_by_map: dict[str, VehicleParams], gear_strategy: str | None 
 def _band_html(b: dict[str, Any]) -> str:
     from twin.studies import maps
 
-    head, rows = maps.band_rows(b, BAND_LABEL)
+    head, rows = maps.band_rows(b, answer.CYCLE_LABEL)
     short = {n: v for n, v in b["grid_top_speed_rad_s"].items() if v < b["max_speed_rad_s"]}
     files = ", ".join(f"<code>{html.escape(n)}</code>" for n in b["measured"])
     return ("<h2>The study's answer as a band over measured motor maps</h2>"
@@ -426,7 +422,7 @@ def _band_html(b: dict[str, Any]) -> str:
             f"<code>{maps.LOSS_MODEL}</code> map and the measured induction motor/inverter maps {files}, each scaled "
             "to the van by one rule (peak torque and peak power onto the van's; "
             "<code>models/van/maps/README.md</code>). Backward model, Table 1 van otherwise.</p><ul>"
-            + "".join(f"<li>{_inline(x)}</li>" for x in maps.band_text(b, BAND_LABEL)) + "</ul>"
+            + "".join(f"<li>{_inline(x)}</li>" for x in maps.band_text(b, answer.CYCLE_LABEL)) + "</ul>"
             + _table(head, rows)
             + (f"<p>Maps whose grid ends below the van's maximum motor speed ({b['max_speed_rad_s']:g} rad/s), "
                "where the twin holds the loss of the top row: " + ", ".join(
